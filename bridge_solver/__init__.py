@@ -1,0 +1,1 @@
+"""Finite-element bridge models, eigen analysis and HHT-alpha time stepping."""

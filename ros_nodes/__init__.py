@@ -1,0 +1,1 @@
+"""ROS 2 nodes: virtual accelerometer streams, MCAP recording and playback."""
