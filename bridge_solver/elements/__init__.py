@@ -1,0 +1,1 @@
+"""Vectorised element functions returning stacks of element matrices."""

@@ -1,0 +1,15 @@
+"""Typed errors of the bridge solver: each names the element, model field or DOF at fault."""
+
+from __future__ import annotations
+
+
+class BridgeSolverError(Exception):
+    """Base class of every error raised by ``bridge_solver``."""
+
+
+class ElementError(BridgeSolverError, ValueError):
+    """Bad input to an element function (shape, material, geometry)."""
+
+
+class ModelError(BridgeSolverError, ValueError):
+    """A bridge model cannot be built from the given design or options."""
