@@ -13,3 +13,11 @@ class ElementError(BridgeSolverError, ValueError):
 
 class ModelError(BridgeSolverError, ValueError):
     """A bridge model cannot be built from the given design or options."""
+
+
+class ConstraintError(ModelError):
+    """Supports, ties or rigid links that conflict (a DOF constrained twice, a cycle, a bad node)."""
+
+
+class EigenError(BridgeSolverError, RuntimeError):
+    """The eigen solution failed or was asked for something the model cannot give."""
