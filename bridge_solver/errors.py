@@ -21,3 +21,11 @@ class ConstraintError(ModelError):
 
 class EigenError(BridgeSolverError, RuntimeError):
     """The eigen solution failed or was asked for something the model cannot give."""
+
+
+class IntegratorError(BridgeSolverError, ValueError):
+    """Bad time-integration or damping parameter (HHT alpha, time step, damping ratio, modes)."""
+
+
+class LoadError(BridgeSolverError, ValueError):
+    """Bad contact loads: mismatched array shapes, an unknown rail, a non-finite position/force."""
