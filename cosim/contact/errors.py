@@ -1,0 +1,7 @@
+"""Typed errors of ``cosim.contact``; messages name the parameter and quote the bad value."""
+
+from __future__ import annotations
+
+
+class ContactError(ValueError):
+    """A contact law or contact-loss recorder given invalid parameters or inputs."""
