@@ -1,0 +1,697 @@
+"""The scenario file: one TOML file validated into typed, frozen objects (SI units throughout).
+
+This is the only module that knows the file format. Solvers receive these objects (or plain
+numbers taken from them), never raw dicts. Every default is documented on its field; every
+invalid file raises :class:`~cosim.errors.ScenarioError` naming the file and the dotted field
+path (``motion.speed``, ``observation[1].x``).
+
+Relative paths in a scenario (FMU, mapping file, irregularity CSV) are resolved against the
+directory of the scenario file.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
+
+from cosim.errors import ScenarioError
+
+PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+DampingRatio = Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)]
+
+#: Observation points the built-in viaduct design defines (see docs/viaduct-design.md).
+VIADUCT_POINTS = ("point-1", "point-2", "point-3")
+
+
+class _Model(BaseModel):
+    """Strict base: unknown keys are errors, objects are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+def _resolve_file(value: Path, info: ValidationInfo, what: str) -> Path:
+    """Resolve ``value`` against the scenario's directory and require an existing file."""
+    base = Path((info.context or {}).get("base_dir", "."))
+    path = value if value.is_absolute() else base / value
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    return path.resolve()
+
+
+# --------------------------------------------------------------------------- bridge
+
+
+class ModalSettings(_Model):
+    """Which modes a modal bridge model keeps (the notes ask for modes to at least 80-100 Hz)."""
+
+    cutoff_hz: PositiveFloat = 100.0
+    """Keep every mode up to this frequency."""
+    max_modes: Annotated[int, Field(ge=1)] | None = None
+    """Upper bound on the number of modes kept (None: no bound)."""
+
+
+class _BridgeBase(_Model):
+    damping_ratio: DampingRatio = 0.03
+    """Viscous damping ratio of the whole structure (the reference uses 0.03)."""
+    rayleigh_frequencies_hz: tuple[PositiveFloat, PositiveFloat] | None = None
+    """Two frequencies at which the Rayleigh damping of the full-order model equals the ratio;
+    None: the first mode and the cut-off frequency."""
+    solver: Literal["modal", "full"] = "modal"
+    """Modal superposition (fast; modal damping) or the full-order model (Rayleigh damping)."""
+    modes: ModalSettings = ModalSettings()
+
+    @field_validator("rayleigh_frequencies_hz")
+    @classmethod
+    def _increasing(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None and not v[0] < v[1]:
+            raise ValueError(f"must be two increasing frequencies, got {list(v)}")
+        return v
+
+
+class _BeamBridge(_BridgeBase):
+    EI: PositiveFloat
+    """Bending stiffness, N m^2."""
+    mass_per_length: PositiveFloat
+    """Mass per unit length including superimposed dead load, kg/m."""
+    elements_per_span: Annotated[int, Field(ge=2, le=2000)] = 40
+
+
+class SimplySupportedBridge(_BeamBridge):
+    """A single simply supported span."""
+
+    kind: Literal["simply-supported"]
+    span: PositiveFloat
+    """Span length, m."""
+
+    @property
+    def spans(self) -> tuple[float, ...]:
+        return (self.span,)
+
+    @property
+    def length(self) -> float:
+        return self.span
+
+
+class ContinuousBridge(_BeamBridge):
+    """A beam continuous over intermediate supports."""
+
+    kind: Literal["continuous"]
+    spans: Annotated[tuple[PositiveFloat, ...], Field(min_length=1)]
+    """Span lengths from the start of the bridge, m."""
+
+    @property
+    def length(self) -> float:
+        return float(sum(self.spans))
+
+
+class ViaductBridge(_BridgeBase):
+    """The reference RC rigid-frame viaduct (docs/viaduct-design.md), as frame or solid model."""
+
+    kind: Literal["viaduct"]
+    model: Literal["frame", "solid"] = "frame"
+    blocks: Annotated[int, Field(ge=1, le=20)] = 3
+    block_length: PositiveFloat = 24.0
+    """Length of one block including its cantilevers, m."""
+    joint_gap: NonNegativeFloat = 1.0
+    """Gap between the cantilever tips of neighbouring blocks (bridged by the pinned joint), m."""
+    mesh_size: PositiveFloat = 0.5
+    """Target element size of the solid model, m (ignored by the frame model)."""
+
+    @property
+    def length(self) -> float:
+        return self.blocks * self.block_length + (self.blocks - 1) * self.joint_gap
+
+
+Bridge = Annotated[
+    SimplySupportedBridge | ContinuousBridge | ViaductBridge, Field(discriminator="kind")
+]
+
+# --------------------------------------------------------------------------- track
+
+
+class RailSection(_Model):
+    """The rail (UIC 60-like defaults from the reference case)."""
+
+    E: PositiveFloat = 2.1e11
+    area: PositiveFloat = 0.00775
+    mass_per_length: PositiveFloat = 60.8
+    inertia: PositiveFloat = 3.09e-5
+    """Second moment of area for vertical bending, m^4."""
+
+
+class NoIrregularity(_Model):
+    kind: Literal["none"]
+
+
+PsdClass = Literal[
+    "fra-1", "fra-2", "fra-3", "fra-4", "fra-5", "fra-6", "german-low", "german-high"
+]
+
+
+class PsdIrregularity(_Model):
+    """A random profile sampled from a published PSD (one sample per seed)."""
+
+    kind: Literal["psd"]
+    spectrum: PsdClass
+    """US FRA track class 1-6 or the German low/high-disturbance spectrum."""
+    seed: Annotated[int, Field(ge=0)] = 0
+    wavelength_min: PositiveFloat = 1.0
+    """Shortest wavelength kept, m."""
+    wavelength_max: PositiveFloat = 80.0
+    """Longest wavelength kept, m."""
+
+    @model_validator(mode="after")
+    def _band(self) -> PsdIrregularity:
+        if not self.wavelength_min < self.wavelength_max:
+            raise ValueError(
+                f"wavelength_min ({self.wavelength_min}) must be < wavelength_max "
+                f"({self.wavelength_max})"
+            )
+        return self
+
+
+class BumpIrregularity(_Model):
+    """One cosine-shaped bump (or dip, for a negative height)."""
+
+    kind: Literal["bump"]
+    position: FiniteFloat
+    """Centre of the bump, m from the bridge start."""
+    length: PositiveFloat
+    height: FiniteFloat
+    """Peak height, m (positive: the rail top rises)."""
+    rails: Literal["both", "left", "right"] = "both"
+
+
+class WaveIrregularity(_Model):
+    """A cosine wave between two positions."""
+
+    kind: Literal["wave"]
+    wavelength: PositiveFloat
+    amplitude: PositiveFloat
+    start: FiniteFloat | None = None
+    """Where the wave begins, m from the bridge start (None: everywhere before ``end``)."""
+    end: FiniteFloat | None = None
+    """Where it ends (None: everywhere after ``start``)."""
+    rails: Literal["both", "left", "right"] = "both"
+
+    @model_validator(mode="after")
+    def _ordered(self) -> WaveIrregularity:
+        if self.start is not None and self.end is not None and not self.start < self.end:
+            raise ValueError(f"start ({self.start}) must be < end ({self.end})")
+        return self
+
+
+class CsvIrregularity(_Model):
+    """A measured profile: CSV with columns position, left, right (m)."""
+
+    kind: Literal["csv"]
+    path: Path
+
+    @field_validator("path")
+    @classmethod
+    def _exists(cls, v: Path, info: ValidationInfo) -> Path:
+        path = _resolve_file(v, info, "irregularity CSV")
+        _check_profile_csv(path)
+        return path
+
+
+Irregularity = Annotated[
+    NoIrregularity | PsdIrregularity | BumpIrregularity | WaveIrregularity | CsvIrregularity,
+    Field(discriminator="kind"),
+]
+
+
+def _check_profile_csv(path: Path) -> None:
+    """Reject a profile CSV that is not three numeric columns with increasing positions."""
+    import numpy as np
+
+    try:
+        table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{path}: not a numeric CSV of position,left,right: {exc}") from None
+    if table.shape[1] != 3 or table.shape[0] < 2:
+        raise ValueError(f"{path}: need >= 2 rows of 3 columns (position, left, right)")
+    if not np.all(np.isfinite(table)):
+        row = int(np.argwhere(~np.isfinite(table))[0, 0]) + 1
+        raise ValueError(f"{path}: row {row}: non-finite value")
+    bad = np.flatnonzero(np.diff(table[:, 0]) <= 0)
+    if bad.size:
+        raise ValueError(f"{path}: row {bad[0] + 2}: positions must be strictly increasing")
+
+
+class Track(_Model):
+    """Rigid ground before and after the bridge, the rail, the transition onto the bridge."""
+
+    approach_length: NonNegativeFloat = 500.0
+    """Length of track before the bridge, m."""
+    exit_length: NonNegativeFloat = 500.0
+    """Length of track after the bridge, m."""
+    transition_length: NonNegativeFloat = 20.0
+    """Rail on an elastic foundation at each bridge end before rigid ground begins, m."""
+    foundation_modulus: PositiveFloat = 1.0e8
+    """Support stiffness of that rail per unit length, N/m per m of rail."""
+    rail: RailSection = RailSection()
+    irregularity: Irregularity = NoIrregularity(kind="none")
+
+
+# --------------------------------------------------------------------------- vehicle
+
+
+class BuiltinVehicle(_Model):
+    """The built-in train FMU (docs/vehicle-fmu-contract.md), built from C for ``cars`` cars."""
+
+    kind: Literal["builtin"]
+    cars: Annotated[int, Field(ge=1, le=32)] = 16
+    parameters: dict[str, FiniteFloat] = {}
+    """FMU parameter overrides by variable name (defaults: the reference Tables 1 and 2)."""
+
+
+class FmuVehicle(_Model):
+    """Any vehicle FMU plus a file mapping the contract's roles to its variables."""
+
+    kind: Literal["fmu"]
+    path: Path
+    mapping: Path
+    parameters: dict[str, FiniteFloat] = {}
+
+    @field_validator("path")
+    @classmethod
+    def _fmu_exists(cls, v: Path, info: ValidationInfo) -> Path:
+        return _resolve_file(v, info, "FMU")
+
+    @field_validator("mapping")
+    @classmethod
+    def _mapping_exists(cls, v: Path, info: ValidationInfo) -> Path:
+        return _resolve_file(v, info, "mapping file")
+
+
+Vehicle = Annotated[BuiltinVehicle | FmuVehicle, Field(discriminator="kind")]
+
+# --------------------------------------------------------------------------- motion
+
+
+class Braking(_Model):
+    """Constant deceleration from a given time or from a given train-front position."""
+
+    deceleration: PositiveFloat
+    """m/s^2."""
+    from_time: NonNegativeFloat | None = None
+    from_position: FiniteFloat | None = None
+
+    @model_validator(mode="after")
+    def _one_trigger(self) -> Braking:
+        if (self.from_time is None) == (self.from_position is None):
+            raise ValueError("give exactly one of from_time or from_position")
+        return self
+
+
+class Motion(_Model):
+    """Prescribed longitudinal motion of the train front."""
+
+    start_position: FiniteFloat = -75.0
+    """Train-front position at t = 0, m from the bridge start (negative: before the bridge)."""
+    speed: PositiveFloat
+    """Initial (constant unless braking) speed, m/s."""
+    braking: Braking | None = None
+
+
+# --------------------------------------------------------------------------- contact
+
+
+class Contact(_Model):
+    """Vertical wheel-rail penalty contact, compression only (separation allowed)."""
+
+    law: Literal["linear", "linearised-hertz", "hertz"] = "linearised-hertz"
+    """``hertz``: F = (delta/G)^1.5, G = 4.57e-8 R^-0.149 (Zhai); ``linearised-hertz``: its
+    tangent at the static wheel load; ``linear``: the given stiffness."""
+    stiffness: PositiveFloat | None = None
+    """Penalty stiffness for ``law = "linear"``, N/m."""
+    wheel_radius: PositiveFloat = 0.43
+
+    @model_validator(mode="after")
+    def _stiffness_for_linear(self) -> Contact:
+        if self.law == "linear" and self.stiffness is None:
+            raise ValueError('law = "linear" needs a stiffness (N/m)')
+        return self
+
+
+# --------------------------------------------------------------------------- coupling
+
+
+class Tolerance(_Model):
+    """A step has converged when, for forces and displacements alike,
+    |change| <= abs + rel * |value| holds for every contact."""
+
+    force_abs: PositiveFloat = 1e-3
+    """N."""
+    force_rel: PositiveFloat = 1e-9
+    displacement_abs: PositiveFloat = 1e-12
+    """m."""
+    displacement_rel: PositiveFloat = 1e-9
+
+
+class Coupling(_Model):
+    """How the master couples vehicle and bridge at each step."""
+
+    scheme: Literal["implicit", "jacobi", "gauss-seidel"] = "implicit"
+    acceleration: Literal["constant", "aitken", "iqn-ils", "newton"] = "newton"
+    """Acceleration of the implicit scheme's fixed-point iteration."""
+    relaxation: Annotated[float, Field(gt=0, le=1)] = 0.5
+    """Constant under-relaxation factor, and Aitken's initial factor."""
+    max_iterations: Annotated[int, Field(ge=1, le=10000)] = 50
+    extrapolation: Literal["constant", "linear"] = "linear"
+    """Input prediction of the explicit schemes."""
+    iqn_reuse: Annotated[int, Field(ge=0)] = 0
+    """Past steps whose IQN-ILS columns are reused."""
+    iqn_filter: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1e-10
+    """QR filter threshold of IQN-ILS."""
+    tolerance: Tolerance = Tolerance()
+
+
+# --------------------------------------------------------------------------- integrator
+
+
+class Integrator(_Model):
+    """HHT-alpha stepping shared by both sides."""
+
+    dt: PositiveFloat = 0.001
+    """Communication (and bridge) time step, s."""
+    alpha: Annotated[float, Field(ge=-1 / 3, le=0)] = -0.05
+    """HHT alpha in [-1/3, 0]; 0 is the trapezoidal rule (no numerical damping)."""
+    end_time: Literal["auto"] | PositiveFloat = "auto"
+    """Simulated time, s, or "auto": until the last axle leaves the bridge plus
+    ``free_vibration_time``."""
+    free_vibration_time: NonNegativeFloat = 1.0
+    fmu_substeps: Annotated[int, Field(ge=1, le=1000)] = 1
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+class ObservationSpec(_Model):
+    """A virtual sensor on the deck. Leave ``x`` out to use a point the bridge design defines."""
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_-]+$")]
+    x: FiniteFloat | None = None
+    """Position along the bridge, m from its start."""
+    y: FiniteFloat = 0.0
+    quantity: Literal["acceleration", "velocity", "displacement"] = "acceleration"
+
+
+class SensorModel(_Model):
+    """Virtual accelerometer model for the ROS 2 streams (off by default: exact samples)."""
+
+    rate_hz: PositiveFloat | None = None
+    """Output sample rate (None: the solver rate)."""
+    noise_density: NonNegativeFloat = 0.0
+    """m/s^2 per sqrt(Hz)."""
+    bias: FiniteFloat = 0.0
+    range: PositiveFloat | None = None
+    """Full-scale range +/-, m/s^2 (None: unlimited)."""
+    bits: Annotated[int, Field(ge=0, le=32)] = 0
+    """Quantisation bits over the range (0: none)."""
+    dropout: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class Output(_Model):
+    """What a run writes, and how the report post-processes it."""
+
+    directory: Path = Path("logs")
+    """Parent of the run folder ``<scenario>-<timestamp>/`` (relative: to the working dir)."""
+    report: bool = True
+    mcap: bool = True
+    """Record the ROS 2 streams to run.mcap (needs the ROS 2 packages)."""
+    lowpass_hz: PositiveFloat | None = 40.0
+    """Report values also after this low-pass filter (unfiltered values are always given)."""
+    sensor: SensorModel = SensorModel()
+
+
+# --------------------------------------------------------------------------- scenario
+
+
+class Scenario(_Model):
+    """A complete co-simulation case."""
+
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    bridge: Bridge
+    track: Track = Track()
+    vehicle: Vehicle
+    motion: Motion
+    contact: Contact = Contact()
+    coupling: Coupling = Coupling()
+    integrator: Integrator = Integrator()
+    observation: tuple[ObservationSpec, ...] = ()
+    output: Output = Output()
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> Scenario:
+        problems: list[tuple[str, str]] = []
+        length = self.bridge.length
+        names: set[str] = set()
+        for i, obs in enumerate(self.observation):
+            if obs.name in names:
+                problems.append((f"observation[{i}].name", f"duplicate name {obs.name!r}"))
+            names.add(obs.name)
+            if obs.x is None:
+                if not (isinstance(self.bridge, ViaductBridge) and obs.name in VIADUCT_POINTS):
+                    problems.append(
+                        (
+                            f"observation[{i}].x",
+                            "missing: only the viaduct defines named points "
+                            f"{list(VIADUCT_POINTS)}",
+                        )
+                    )
+            elif not 0.0 <= obs.x <= length:
+                problems.append(
+                    (
+                        f"observation[{i}].x",
+                        f"= {obs.x}: outside the bridge (0 to {length:g} m)",
+                    )
+                )
+        if self.motion.start_position < -self.track.approach_length:
+            problems.append(
+                (
+                    "motion.start_position",
+                    f"= {self.motion.start_position}: before the start of the track "
+                    f"(-track.approach_length = {-self.track.approach_length:g} m)",
+                )
+            )
+        if self.motion.start_position > length + self.track.exit_length:
+            problems.append(("motion.start_position", "= beyond the end of the track"))
+        if isinstance(self.integrator.end_time, float) and self.integrator.end_time < (
+            self.integrator.dt
+        ):
+            problems.append(
+                (
+                    "integrator.end_time",
+                    f"= {self.integrator.end_time}: shorter than one step "
+                    f"(dt = {self.integrator.dt})",
+                )
+            )
+        if problems:
+            raise _CrossCheckError(problems)
+        return self
+
+
+class _CrossCheckError(ValueError):
+    """Several problems found by the scenario-wide checks, each with its own field path."""
+
+    def __init__(self, problems: list[tuple[str, str]]) -> None:
+        super().__init__("; ".join(f"{f}: {m}" for f, m in problems))
+        self.problems = problems
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Raises:
+        ScenarioError: the file is missing, is not valid TOML, or does not validate; the
+            message names the file and each offending field.
+    """
+    path = Path(path)
+    label = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(label, [("", "scenario file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(label, [("", f"cannot read scenario file: {exc}")]) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(label, [("", f"TOML syntax error: {exc}")]) from None
+    return parse_scenario(data, label, base_dir=path.parent)
+
+
+def parse_scenario(data: dict[str, Any], label: str, base_dir: Path = Path(".")) -> Scenario:
+    """Validate an already parsed scenario mapping (``label`` names it in errors)."""
+    try:
+        return Scenario.model_validate(data, context={"base_dir": base_dir})
+    except ValidationError as exc:
+        raise ScenarioError(label, _problems(exc, data)) from None
+
+
+def _problems(exc: ValidationError, data: dict[str, Any]) -> list[tuple[str, str]]:
+    """Turn pydantic's errors into (dotted field path, readable message) pairs."""
+    problems: list[tuple[str, str]] = []
+    for err in exc.errors(include_url=False):
+        ctx_error = (err.get("ctx") or {}).get("error")
+        if isinstance(ctx_error, _CrossCheckError):
+            problems.extend(ctx_error.problems)
+            continue
+        field, node = _field_path(err["loc"], data)
+        if err["type"] in ("union_tag_invalid", "union_tag_not_found"):
+            field += ".kind"
+        problems.append((field, _message(err, node)))
+    return problems
+
+
+def _field_path(loc: tuple[Any, ...], data: Any) -> tuple[str, Any]:
+    """Dotted path of ``loc`` through the raw data, skipping union tags pydantic inserts."""
+    parts: list[str] = []
+    node: Any = data
+    for item in loc:
+        if isinstance(item, int):
+            parts[-1:] = [f"{parts[-1] if parts else ''}[{item}]"]
+            in_range = isinstance(node, list | tuple) and item < len(node)
+            node = node[item] if in_range else None
+            continue
+        if isinstance(node, dict) and item not in node and node.get("kind") == item:
+            continue  # the discriminator's tag, not a key of the file
+        parts.append(str(item))
+        node = node.get(item) if isinstance(node, dict) else None
+    return ".".join(parts), node
+
+
+def _message(err: dict[str, Any], value: Any) -> str:
+    """A readable message for one pydantic error, quoting the bad value."""
+    kind = err["type"]
+    loc = err["loc"]
+    if kind == "extra_forbidden":
+        key = str(loc[-1])
+        return f"unknown key {key!r}{_suggestion(key)}"
+    if kind == "missing":
+        return "required field is missing"
+    if kind == "union_tag_invalid":
+        tags = err.get("ctx", {}).get("expected_tags", "")
+        return f"unknown kind {err['input'].get('kind')!r}; expected one of {tags}"
+    if kind == "union_tag_not_found":
+        return "missing 'kind' (which type of object this is)"
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    if value is not None and not isinstance(value, dict):
+        return f"= {value!r}: {msg}"
+    return msg
+
+
+def _suggestion(key: str) -> str:
+    """' (did you mean ...?)' for a typo of a key that exists anywhere in the schema."""
+    close = difflib.get_close_matches(key, _schema_keys(), n=1, cutoff=0.75)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+@functools.cache
+def _schema_keys() -> tuple[str, ...]:
+    """Every field name of the scenario schema, at any depth."""
+    keys: set[str] = set()
+    stack: list[type[BaseModel]] = [Scenario]
+    visited: set[type[BaseModel]] = set()
+    while stack:
+        model = stack.pop()
+        if model in visited:
+            continue
+        visited.add(model)
+        for name, info in model.model_fields.items():
+            keys.add(name)
+            stack.extend(_models_in(info.annotation))
+    return tuple(sorted(keys))
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    """Every BaseModel subclass mentioned in a (possibly nested or annotated) type."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    found: list[type[BaseModel]] = []
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found.extend(_models_in(arg))
+    origin = getattr(annotation, "__origin__", None)
+    if origin is not None and origin is not annotation:
+        found.extend(_models_in(origin))
+    return found
+
+
+def summary(scenario: Scenario) -> list[str]:
+    """A few human-readable lines describing what the scenario will simulate."""
+    b, v, m, i = scenario.bridge, scenario.vehicle, scenario.motion, scenario.integrator
+    if isinstance(b, ViaductBridge):
+        bridge = f"{b.blocks}-block RC rigid-frame viaduct ({b.model} model), {b.length:g} m"
+    elif isinstance(b, ContinuousBridge):
+        bridge = f"continuous beam, spans {list(b.spans)} m, {b.length:g} m"
+    else:
+        bridge = f"simply supported beam, span {b.span:g} m"
+    bridge += f", damping {b.damping_ratio:.1%}, {b.solver} solver"
+    if b.solver == "modal":
+        bridge += f" (modes to {b.modes.cutoff_hz:g} Hz)"
+    vehicle = (
+        f"built-in train FMU, {v.cars} car(s)"
+        if isinstance(v, BuiltinVehicle)
+        else f"FMU {v.path.name} mapped by {v.mapping.name}"
+    )
+    motion = f"{m.speed:g} m/s ({m.speed * 3.6:g} km/h) from x = {m.start_position:g} m"
+    if m.braking is not None:
+        trigger = (
+            f"t = {m.braking.from_time:g} s"
+            if m.braking.from_time is not None
+            else f"x = {m.braking.from_position:g} m"
+        )
+        motion += f", braking at {m.braking.deceleration:g} m/s^2 from {trigger}"
+    t = scenario.track
+    irr = t.irregularity
+    irregularity = (
+        irr.kind
+        if not isinstance(irr, PsdIrregularity)
+        else (
+            f"psd {irr.spectrum} (seed {irr.seed}, {irr.wavelength_min:g}-{irr.wavelength_max:g} m)"
+        )
+    )
+    end = (
+        f"until the last axle leaves + {i.free_vibration_time:g} s"
+        if i.end_time == "auto"
+        else f"{i.end_time:g} s"
+    )
+    c = scenario.coupling
+    coupling = f"{c.scheme}" + (f" with {c.acceleration}" if c.scheme == "implicit" else "")
+    points = ", ".join(o.name for o in scenario.observation) or "none"
+    return [
+        f"scenario   {scenario.name}",
+        f"bridge     {bridge}",
+        f"track      approach {t.approach_length:g} m, exit {t.exit_length:g} m, "
+        f"irregularity {irregularity}",
+        f"vehicle    {vehicle}",
+        f"motion     {motion}",
+        f"contact    {scenario.contact.law}",
+        f"coupling   {coupling}, max {c.max_iterations} iterations",
+        f"integrator dt = {i.dt:g} s, HHT alpha = {i.alpha:g}, {end}",
+        f"observe    {points}",
+    ]
