@@ -23,13 +23,13 @@ P0 = 55.512e3
 R = 0.43  # wheel radius, Table 1
 
 # Zhai's G = 4.57e-8 R^-0.149 (Zhai, Vehicle-Track Coupled Dynamics; Zhai, Wang & Cai 2009):
-# ln(1/0.43) = 0.843970, 0.149 * 0.843970 = 0.125752, exp(0.125752) = 1.134003,
-# G = 4.57e-8 * 1.134003 = 5.18239e-8 m/N^(2/3).
-G_REF = 5.18239e-8
-# P0^(1/3) = 55512^(1/3) = 38.1470 (38.147^3 = 55511.6); P0^(2/3) = 1455.19.
-# Hertz static compression delta0 = G P0^(2/3) = 5.18239e-8 * 1455.19 = 7.5414e-5 m.
+# ln(1/0.43) = 0.843970, 0.149 * 0.843970 = 0.125752, exp(0.125752) = 1.134000,
+# G = 4.57e-8 * 1.134000 = 5.18238e-8 m/N^(2/3).
+G_REF = 5.18238e-8
+# P0^(1/3) = 55512^(1/3) = 38.1472; P0^(2/3) = 38.1472^2 = 1455.21.
+# Hertz static compression delta0 = G P0^(2/3) = 5.18238e-8 * 1455.21 = 7.5414e-5 m.
 DELTA0_REF = 7.5414e-5
-# Tangent stiffness k = dF/ddelta at P0 = 1.5 P0^(1/3) / G = 1.5 * 38.1470 / 5.18239e-8
+# Tangent stiffness k = dF/ddelta at P0 = 1.5 P0^(1/3) / G = 1.5 * 38.1472 / 5.18238e-8
 # = 1.10414e9 N/m, consistent with the reference's "about 1.1e9 N/m".
 K_REF = 1.10414e9
 
