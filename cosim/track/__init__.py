@@ -10,6 +10,14 @@ from cosim.track.irregularity import (
     random_profile,
 )
 from cosim.track.measured import read_profile_csv
+from cosim.track.motion import (
+    MOTIONS,
+    Braking,
+    ConstantSpeed,
+    TrainMotion,
+    end_time,
+    last_axle_leaves,
+)
 from cosim.track.psd import (
     PSD_NAMES,
     FraPSD,
@@ -20,7 +28,10 @@ from cosim.track.psd import (
 )
 
 __all__ = [
+    "MOTIONS",
     "PSD_NAMES",
+    "Braking",
+    "ConstantSpeed",
     "CosineWave",
     "FraPSD",
     "GermanPSD",
@@ -31,8 +42,11 @@ __all__ = [
     "MotionError",
     "NoIrregularity",
     "TrackError",
+    "TrainMotion",
     "bump",
+    "end_time",
     "estimate_psd",
+    "last_axle_leaves",
     "psd_by_name",
     "random_profile",
     "read_profile_csv",
