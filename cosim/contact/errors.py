@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from cosim.errors import CosimError
 
-class ContactError(ValueError):
+
+class ContactError(CosimError, ValueError):
     """A contact law or contact-loss recorder given invalid parameters or inputs."""

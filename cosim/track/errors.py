@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from cosim.errors import CosimError
 
-class TrackError(ValueError):
+
+class TrackError(CosimError, ValueError):
     """Base class of the track package's errors."""
 
 
