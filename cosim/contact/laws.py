@@ -10,7 +10,7 @@ penetration as ``delta = delta0 + z_rail + r - z_wheel`` (z up, ``r`` the rail-t
 irregularity) with ``delta0 = law.static_compression(P0)`` for the static wheel load ``P0``.
 
 Hertz constant (Zhai's formula for the vertical wheel-rail contact, quoted in W. Zhai,
-*Vehicle-Track Coupled Dynamics: Theory and Applications*, Springer 2020, ch. 2, and
+*Vehicle-Track Coupled Dynamics: Theory and Applications*, Springer 2020, and
 W. Zhai, K. Wang, C. Cai, "Fundamentals of vehicle-track coupled dynamics", Vehicle System
 Dynamics 47(11), 2009, 1349-1376)::
 

@@ -123,7 +123,7 @@ def bump(length: float, height: float, start: float, rails: tuple[int, ...] = (0
     return CosineWave(length, 0.5 * height, start, start + length, rails)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class GriddedProfile:
     """Rail irregularities given on a grid and linearly interpolated.
 

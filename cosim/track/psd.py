@@ -7,7 +7,7 @@ profile is ``integral of S(Omega) dOmega`` over ``Omega > 0`` (over the generate
 US FRA track classes 1-6, vertical profile (Hamid & Yang, "Analytical descriptions of
 track-geometry variations", Transp. Res. Rec. 838, 1981; the FRA spectra as tabulated in
 Garg & Dukkipati, *Dynamics of Railway Vehicle Systems*, Academic Press 1984, and quoted in
-W. Zhai, *Vehicle-Track Coupled Dynamics*, Springer 2020, ch. 3)::
+W. Zhai, *Vehicle-Track Coupled Dynamics*, Springer 2020)::
 
     S_v(Omega) = k A_v Omega_c^2 / (Omega^2 (Omega^2 + Omega_c^2))   [cm^2/(rad/m)]
 
@@ -15,7 +15,7 @@ with ``A_v`` in cm^2 rad/m from :data:`FRA_AV_CM2`, ``Omega_c = 0.8245`` rad/m a
 (the constant of the tabulated formula; ``scale`` here). Converted to SI with 1 cm^2 = 1e-4 m^2.
 
 German high-speed spectra, vertical profile (ORE B176 / DB "low" and "high" disturbance, as
-quoted in Zhai 2020 ch. 3 and e.g. Lei & Noda, J. Sound Vib. 258(1), 2002, 147-165)::
+quoted in Zhai 2020 and e.g. Lei & Noda, J. Sound Vib. 258(1), 2002, 147-165)::
 
     S_v(Omega) = A_v Omega_c^2 / ((Omega^2 + Omega_r^2)(Omega^2 + Omega_c^2))   [m^2/(rad/m)]
 
