@@ -132,6 +132,7 @@ class Constraints:
         default_factory=list
     )
     links: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = field(default_factory=list)
+    rail_links: list[tuple[NDArray[np.int64], NDArray[np.int64]]] = field(default_factory=list)
 
     def fix(self, nodes: ArrayLike, components: Sequence[int] = range(6)) -> None:
         """Fix ``components`` (indices into :data:`COMPONENTS`) of ``nodes`` to zero."""
@@ -154,6 +155,22 @@ class Constraints:
             msg = f"rigid_link: {len(s)} slave nodes but {len(m)} master nodes"
             raise ConstraintError(msg)
         self.links.append((m, s))
+
+    def rail_link(self, deck_nodes: ArrayLike, rail_nodes: ArrayLike) -> None:
+        """Connect rail nodes rigidly to 6-DOF deck nodes, keeping each rail's uz a free DOF.
+
+        The same kinematics as :meth:`rigid_link` (deck master), with the rail's vertical
+        displacement chosen as the independent coordinate instead of the deck's: for one rail
+        on a deck node the deck uz becomes dependent, for two rails on one deck node (at
+        different y) the deck uz and rx. The wheel-rail contact then acts on one free DOF per
+        rail node, as :class:`bridge_solver.model.RailLine` requires. At most two rails per deck
+        node.
+        """
+        d, r = _ids(deck_nodes), _ids(rail_nodes)
+        if d.shape != r.shape:
+            msg = f"rail_link: {len(d)} deck nodes but {len(r)} rail nodes"
+            raise ConstraintError(msg)
+        self.rail_links.append((d, r))
 
 
 def _ids(nodes: ArrayLike) -> NDArray[np.int64]:
@@ -252,6 +269,9 @@ def constraint_transformation(
             cols.append(dm[has_rot][:, 3:].ravel())
             vals.append(np.ones(ds_r.size))
 
+    for decks, rails in constraints.rail_links:
+        _rail_link_terms(node_dofs, node_xyz, decks, rails, lookup, claim, rows, cols, vals)
+
     dependent = owner != ""
     independent = np.flatnonzero(~dependent)
     r = np.concatenate([independent, *rows]) if rows else independent
@@ -280,6 +300,72 @@ def constraint_transformation(
     return T, free_node_dofs
 
 
+def _rail_link_terms(node_dofs, node_xyz, decks, rails, lookup, claim, rows, cols, vals) -> None:
+    """Triplets of :meth:`Constraints.rail_link` (see there); appends to rows/cols/vals."""
+    dm = lookup(decks, np.arange(6), "rail_link deck")
+    off = node_xyz[rails] - node_xyz[decks]
+    dx, dy, dz = off[:, 0], off[:, 1], off[:, 2]
+    one = np.ones(len(rails))
+    comps = np.array([0, 1, 3, 4, 5])
+    dr = lookup(rails, np.arange(6), "rail_link rail")
+    claim(dr[:, comps], "rail_link")
+    terms = [  # rail component, deck component, coefficient (u_r = u_d + theta_d x offset)
+        (0, 0, one), (0, 4, dz), (0, 5, -dy),
+        (1, 1, one), (1, 5, dx), (1, 3, -dz),
+        (3, 3, one), (4, 4, one), (5, 5, one),
+    ]  # fmt: skip
+    for cr, cd, coef in terms:
+        rows.append(dr[:, cr])
+        cols.append(dm[:, cd])
+        vals.append(coef)
+    # Deck side: group the links by deck node (first and second rail on it).
+    order = np.argsort(decks, kind="stable")
+    sd = decks[order]
+    first = np.concatenate([[True], sd[1:] != sd[:-1]])
+    counts = np.diff(np.concatenate([np.flatnonzero(first), [len(sd)]]))
+    if np.any(counts > 2):
+        msg = f"rail_link: deck node {sd[first][counts > 2][0]} carries more than two rails"
+        raise ConstraintError(msg)
+    i1 = order[first]
+    single = i1[counts == 1]
+    pair1 = i1[counts == 2]
+    pair2 = order[np.flatnonzero(first)[counts == 2] + 1]
+    # one rail: w_d = w_r - dy theta_x + dx theta_y
+    claim(dm[single, 2], "rail_link")
+    for to_col, coef in (
+        (dr[single, 2], one[single]),
+        (dm[single, 3], -dy[single]),
+        (dm[single, 4], dx[single]),
+    ):
+        rows.append(dm[single, 2])
+        cols.append(to_col)
+        vals.append(coef)
+    # two rails: theta_x = (w_1 - w_2 + (dx1 - dx2) theta_y) / (dy1 - dy2),
+    #            w_d = w_1 - dy1 theta_x + dx1 theta_y
+    gap = dy[pair1] - dy[pair2]
+    if np.any(np.abs(gap) < 1e-9):
+        k = int(np.flatnonzero(np.abs(gap) < 1e-9)[0])
+        msg = f"rail_link: the two rails on deck node {decks[pair1[k]]} are at the same y"
+        raise ConstraintError(msg)
+    claim(dm[pair1][:, [2, 3]], "rail_link")
+    for to_col, coef in (
+        (dr[pair1, 2], 1.0 / gap),
+        (dr[pair2, 2], -1.0 / gap),
+        (dm[pair1, 4], (dx[pair1] - dx[pair2]) / gap),
+    ):
+        rows.append(dm[pair1, 3])
+        cols.append(to_col)
+        vals.append(coef)
+    for to_col, coef in (
+        (dr[pair1, 2], one[pair1]),
+        (dm[pair1, 3], -dy[pair1]),
+        (dm[pair1, 4], dx[pair1]),
+    ):
+        rows.append(dm[pair1, 2])
+        cols.append(to_col)
+        vals.append(coef)
+
+
 @dataclass
 class AssembledSystem:
     """Full and reduced matrices of an assembled model, with the maps between them.
@@ -303,7 +389,11 @@ class AssembledSystem:
         return int(self.T.shape[1])
 
     def gravity_load(self, g: float = 9.81) -> NDArray[np.float64]:
-        """Dead load on the free DOFs: ``T^T (M_full (-g e_z))``, exact for consistent masses."""
+        """Dead load on the free DOFs: ``T^T (M_full (-g e_z))``, exact for consistent masses.
+
+        The share of the (consistent) mass that sits on fixed DOFs goes straight into the
+        supports and is not part of this vector.
+        """
         ez = np.zeros(self.M_full.shape[0])
         ez[self.full_node_dofs[:, 2][self.full_node_dofs[:, 2] >= 0]] = 1.0
         return -g * (self.T.T @ (self.M_full @ ez))
@@ -401,11 +491,14 @@ class ModelBuilder:
         section: FrameSection,
         ref_vector: ArrayLike | None = None,
         timoshenko: bool = False,
+        rotary_inertia: bool | None = None,
     ) -> None:
         """Add frame elements between existing 6-DOF nodes (see ``frame_element_matrices``)."""
         ni, nj = _ids(nodes_i), _ids(nodes_j)
         xyz = self.node_xyz
-        K, M = frame_element_matrices(xyz[ni], xyz[nj], section, ref_vector, timoshenko)
+        K, M = frame_element_matrices(
+            xyz[ni], xyz[nj], section, ref_vector, timoshenko, rotary_inertia
+        )
         self.add_element_matrices(np.stack([ni, nj], axis=1), K, M, range(6))
 
     def add_foundation(

@@ -278,6 +278,7 @@ def frame_element_matrices(
     section: FrameSection,
     ref_vector: ArrayLike | None = None,
     timoshenko: bool = False,
+    rotary_inertia: bool | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Stiffness and consistent mass of 2-node frame elements in global coordinates.
 
@@ -288,6 +289,8 @@ def frame_element_matrices(
         timoshenko: include shear deformation (``phi = 12 E I / (G As L^2)``) and the rotary
             inertia of bending; otherwise Euler-Bernoulli with translational bending mass only.
             The torsional rotary inertia ``rho Ip`` is always included.
+        rotary_inertia: include the rotary inertia of bending ``rho I``; default: as
+            ``timoshenko``.
 
     Returns:
         ``(K, M)``, each of shape (n_elem, 12, 12), symmetric.
@@ -295,6 +298,7 @@ def frame_element_matrices(
     R, L = frame_rotation(xyz_i, xyz_j, ref_vector)
     n = len(L)
     s = section.arrays(n)
+    rot = timoshenko if rotary_inertia is None else rotary_inertia
     K = np.zeros((n, 12, 12))
     M = np.zeros((n, 12, 12))
     ka, ma = _bar(s["E"] * s["A"], s["rho"] * s["A"], L)
@@ -309,7 +313,7 @@ def frame_element_matrices(
         s["E"] * s["Iz"],
         s["G"] * s["Asy"] if timoshenko else None,
         rhoA,
-        s["rho"] * s["Iz"] if timoshenko else None,
+        s["rho"] * s["Iz"] if rot else None,
         L,
     )
     _scatter(K, kb, _BEND_V)
@@ -319,7 +323,7 @@ def frame_element_matrices(
         s["E"] * s["Iy"],
         s["G"] * s["Asz"] if timoshenko else None,
         rhoA,
-        s["rho"] * s["Iy"] if timoshenko else None,
+        s["rho"] * s["Iy"] if rot else None,
         L,
     )
     _scatter(K, kb, _BEND_W, _SIGN_W)

@@ -1,0 +1,1 @@
+"""Bridge models: built-in beams, the rails and (elsewhere in this package) the viaducts."""
