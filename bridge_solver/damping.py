@@ -63,14 +63,18 @@ def rayleigh_matrix(
 
 
 def modal_damping_ratios(zeta: float | NDArray[np.float64], n_modes: int) -> NDArray[np.float64]:
-    """One ratio per mode from a scalar (all modes) or an array of length ``n_modes``."""
+    """One ratio per mode from a scalar (all modes) or an array of length ``n_modes``.
+
+    Ratios >= 1 are accepted: Rayleigh damping overdamps the highest modes of a fine mesh, and
+    the modal model must be able to reproduce that.
+    """
     z = np.asarray(zeta, dtype=float)
     if z.ndim == 0:
         z = np.full(n_modes, float(z))
     elif z.shape != (n_modes,):
         msg = f"modal damping ratios have shape {z.shape}, expected a scalar or ({n_modes},)"
         raise IntegratorError(msg)
-    if not np.all(np.isfinite(z)) or np.any(z < 0) or np.any(z >= 1):
-        msg = f"modal damping ratios must be in [0, 1), got range [{z.min()}, {z.max()}]"
+    if not np.all(np.isfinite(z)) or np.any(z < 0):
+        msg = f"modal damping ratios must be finite and >= 0, got range [{z.min()}, {z.max()}]"
         raise IntegratorError(msg)
     return z

@@ -54,5 +54,5 @@ def test_modal_ratios_broadcast_and_validate() -> None:
     np.testing.assert_array_equal(modal_damping_ratios(0.03, 3), [0.03, 0.03, 0.03])
     with pytest.raises(IntegratorError, match=r"shape \(2,\), expected a scalar or \(3,\)"):
         modal_damping_ratios(np.array([0.01, 0.02]), 3)
-    with pytest.raises(IntegratorError, match=r"must be in \[0, 1\)"):
+    with pytest.raises(IntegratorError, match="must be finite and >= 0"):
         modal_damping_ratios(-0.1, 3)

@@ -1,0 +1,153 @@
+"""Full-order bridge stepper: the whole (M, C, K) with Rayleigh damping, HHT-alpha, one LU per dt.
+
+Implements :class:`bridge_solver.stepping.BridgeStepper`. The load at t_{n+1+alpha} mixes the
+loads of both steps, each at its own positions: (1+alpha) N(x_{n+1})^T f_{n+1} - alpha N(x_n)^T
+f_n; the stepper keeps the nodal load vector of t_n. The contact flexibility of the next step is
+G = (1+alpha) beta dt^2 N S^-1 N^T with S = M + (1+alpha)(gamma dt C + beta dt^2 K) (see
+:mod:`bridge_solver.hht`).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bridge_solver.damping import rayleigh_coefficients, rayleigh_matrix
+from bridge_solver.errors import IntegratorError
+from bridge_solver.hht import HHTParameters, SparseHHT
+from bridge_solver.loads import ContactInterpolation, RailInterpolator
+from bridge_solver.model import BridgeModel
+from bridge_solver.static import static_deflection
+
+__all__ = ["FullOrderState", "FullOrderStepper"]
+
+log = logging.getLogger(__name__)
+
+
+class FullOrderState(NamedTuple):
+    """Snapshot of a :class:`FullOrderStepper` (private copies)."""
+
+    time: float
+    u: NDArray[np.float64]
+    v: NDArray[np.float64]
+    a: NDArray[np.float64]
+    load: NDArray[np.float64]
+
+
+class FullOrderStepper:
+    """HHT-alpha on the full-order model; starts at rest in the dead-load equilibrium.
+
+    Args:
+        model: the assembled bridge.
+        dt: time step, s.
+        alpha: HHT alpha in [-1/3, 0].
+        rayleigh_frequencies_hz: (f1, f2) where the Rayleigh damping equals the ratio; needed
+            when the ratio is > 0.
+        damping_ratio: overrides ``model.damping_ratio``.
+        time: initial time, s.
+    """
+
+    def __init__(
+        self,
+        model: BridgeModel,
+        dt: float,
+        alpha: float,
+        *,
+        rayleigh_frequencies_hz: tuple[float, float] | None = None,
+        damping_ratio: float | None = None,
+        time: float = 0.0,
+    ) -> None:
+        self.model = model
+        self.params = HHTParameters(alpha)
+        zeta = model.damping_ratio if damping_ratio is None else damping_ratio
+        if zeta != 0.0 and rayleigh_frequencies_hz is None:
+            msg = (
+                f"model {model.name!r}: damping ratio {zeta} needs rayleigh_frequencies_hz "
+                "(f1, f2) for the full-order Rayleigh damping"
+            )
+            raise IntegratorError(msg)
+        if rayleigh_frequencies_hz is None:
+            self.rayleigh = (0.0, 0.0)
+        else:
+            self.rayleigh = rayleigh_coefficients(zeta, *rayleigh_frequencies_hz)
+        C = rayleigh_matrix(model.M, model.K, *self.rayleigh)
+        self._hht = SparseHHT(self.params, dt, model.M, C, model.K)
+        self.dt = self._hht.dt
+        self.time = float(time)
+        self._rails = RailInterpolator(model.rails, model.n_dof)
+        obs = np.array([p.w_dof for p in model.observation_points], dtype=np.int64)
+        self._obs_mask = (obs >= 0).astype(float)
+        self._obs_dofs = np.where(obs >= 0, obs, 0)
+        n = model.n_dof
+        self._u, self._v, self._a = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._load = np.zeros(n)
+        self._cache: tuple[NDArray, NDArray, ContactInterpolation] | None = None
+        log.info(
+            "full-order stepper for %r: %d DOFs, dt = %g s, alpha = %g, Rayleigh a0 = %g, a1 = %g",
+            model.name, n, self.dt, alpha, *self.rayleigh,
+        )
+
+    # ------------------------------------------------------------------ contacts
+    def _locate(self, x: NDArray, rail: NDArray) -> ContactInterpolation:
+        c = self._cache
+        if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
+            return c[2]
+        where = self._rails.locate(x, rail)
+        self._cache = (x.copy(), rail.copy(), where)
+        return where
+
+    # ------------------------------------------------------------------ BridgeStepper
+    def step(self, x: NDArray, rail: NDArray, force: NDArray) -> None:
+        """Advance to ``time + dt`` with ``force`` at ``(x, rail)`` at the end of the step."""
+        x, rail = self._rails.check(x, rail, force)
+        load = self._rails.load_vector(self._locate(x, rail), np.asarray(force, dtype=float))
+        self._u, self._v, self._a = self._hht.step(self._u, self._v, self._a, self._load, load)
+        self._load = load
+        self.time += self.dt
+
+    def rail_response(self, x: NDArray, rail: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Vertical displacement, velocity, acceleration of the rail at ``(x, rail)`` now."""
+        x, rail = self._rails.check(x, rail)
+        vals = self._rails.interpolate(
+            self._locate(x, rail), np.stack([self._u, self._v, self._a], axis=1)
+        )
+        return vals[:, 0], vals[:, 1], vals[:, 2]
+
+    def observe(self) -> tuple[NDArray, NDArray, NDArray]:
+        """Vertical displacement, velocity, acceleration at the observation points now."""
+        d, m = self._obs_dofs, self._obs_mask
+        return self._u[d] * m, self._v[d] * m, self._a[d] * m
+
+    def contact_flexibility(self, x: NDArray, rail: NDArray) -> NDArray:
+        """G = (1+alpha) beta dt^2 N S^-1 N^T at positions ``(x, rail)`` for the next step."""
+        N = self._rails.matrix(x, rail)
+        return N @ self._hht.displacement_per_load(N.T.toarray())
+
+    def save_state(self) -> FullOrderState:
+        """Snapshot of time, u, v, a and the nodal load of t_n."""
+        return FullOrderState(
+            self.time, self._u.copy(), self._v.copy(), self._a.copy(), self._load.copy()
+        )
+
+    def restore_state(self, state: FullOrderState) -> None:
+        """Return to ``state`` (taken by :meth:`save_state`)."""
+        self.time = state.time
+        self._u, self._v, self._a = state.u.copy(), state.v.copy(), state.a.copy()
+        self._load = state.load.copy()
+
+    # ------------------------------------------------------------------ extras
+    def start_static(self, x: NDArray, rail: NDArray, force: NDArray) -> None:
+        """Start from the static deflection under the standing loads: u0 = K^-1 N^T f, v0 = 0,
+        a0 = M^-1 (N^T f - K u0) = 0; those loads become the loads of t_n."""
+        x, rail = self._rails.check(x, rail, force)
+        self._u = static_deflection(self.model, x, rail, force)
+        self._v = np.zeros_like(self._u)
+        self._a = np.zeros_like(self._u)
+        self._load = self._rails.load_vector(self._locate(x, rail), np.asarray(force, dtype=float))
+
+    def dof_response(self) -> tuple[NDArray, NDArray, NDArray]:
+        """Copies of u, v, a on all free DOFs now."""
+        return self._u.copy(), self._v.copy(), self._a.copy()
