@@ -1,0 +1,37 @@
+"""Typed errors of the FMU layer; each names the FMI function, the status and the instance."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from cosim.errors import CosimError
+
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+def status_name(status: int) -> str:
+    """``fmi2Status`` as text (``"error"`` for 3); ``"illegal status <n>"`` otherwise."""
+    return _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
+
+
+class FmuError(CosimError):
+    """An FMU that cannot be used as asked: missing variable, wrong kind, bad argument."""
+
+
+class FmuCallError(FmuError):
+    """An FMI function returned a status worse than warning.
+
+    ``messages`` are the lines the FMU logged during (and just before) the call, the FMU's own
+    explanation, e.g. ``fmi2SetReal: m_body = -1, must be > 0``.
+    """
+
+    def __init__(self, function: str, status: int, instance: str,
+                 messages: Sequence[str] = ()) -> None:
+        self.function = function
+        self.status = status
+        self.instance = instance
+        self.messages = tuple(messages)
+        msg = f"{instance}: {function} returned {status_name(status)} ({status})"
+        if self.messages:
+            msg += ": " + "; ".join(self.messages)
+        super().__init__(msg)
