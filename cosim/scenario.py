@@ -198,7 +198,8 @@ class BumpIrregularity(_Model):
 
 
 class WaveIrregularity(_Model):
-    """A cosine wave between two positions."""
+    """Cosine waves ``r = amplitude (1 - cos(2 pi (x - start) / wavelength))`` from ``start``
+    over the whole wavelengths that fit before ``end`` (peak height ``2 amplitude``)."""
 
     kind: Literal["wave"]
     wavelength: PositiveFloat
@@ -237,21 +238,10 @@ Irregularity = Annotated[
 
 
 def _check_profile_csv(path: Path) -> None:
-    """Reject a profile CSV that is not three numeric columns with increasing positions."""
-    import numpy as np
+    """Reject a profile CSV the irregularity reader would refuse (header, numbers, order)."""
+    from cosim.track.measured import read_profile_csv
 
-    try:
-        table = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)
-    except ValueError as exc:
-        raise ValueError(f"{path}: not a numeric CSV of position,left,right: {exc}") from None
-    if table.shape[1] != 3 or table.shape[0] < 2:
-        raise ValueError(f"{path}: need >= 2 rows of 3 columns (position, left, right)")
-    if not np.all(np.isfinite(table)):
-        row = int(np.argwhere(~np.isfinite(table))[0, 0]) + 1
-        raise ValueError(f"{path}: row {row}: non-finite value")
-    bad = np.flatnonzero(np.diff(table[:, 0]) <= 0)
-    if bad.size:
-        raise ValueError(f"{path}: row {bad[0] + 2}: positions must be strictly increasing")
+    read_profile_csv(path)
 
 
 class Track(_Model):

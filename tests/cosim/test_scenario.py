@@ -184,16 +184,20 @@ def test_malformed_scenario_exit_2_with_one_clear_message(
     assert any(re.search(pattern, line[len(str(path)) + 2 :]) for line in lines), err
 
 
+HEADER = "position,left,right\n"
+
+
 @pytest.mark.parametrize(
     ("rows", "pattern"),
     [
-        ("0.0,0,0\n1.0,0,0\n1.0,0,0\n", r"row 3: positions must be strictly increasing"),
-        ("0.0,0,0\n2.0,0,0\n1.0,0,0\n", r"row 3: positions must be strictly increasing"),
-        ("0.0,0,0\n1.0,nan,0\n", r"row 2: non-finite value"),
-        ("0.0,0\n1.0,0\n", r"need >= 2 rows of 3 columns"),
-        ("0.0,a,0\n1.0,0,0\n", r"not a numeric CSV"),
+        (HEADER + "0.0,0,0\n1.0,0,0\n1.0,0,0\n", r"line 4: position 1.0 does not increase"),
+        (HEADER + "0.0,0,0\n2.0,0,0\n1.0,0,0\n", r"line 4: position 1.0 does not increase"),
+        (HEADER + "0.0,0,0\n1.0,nan,0\n", r"line 3: column 'left' = 'nan' is not finite"),
+        ("position,left\n0.0,0\n1.0,0\n", r"line 1: missing column\(s\) \['right'\]"),
+        (HEADER + "0.0,a,0\n1.0,0,0\n", r"line 2: column 'left' = 'a' is not a number"),
+        (HEADER + "0.0,0,0\n", r"needs at least 2 data rows"),
     ],
-    ids=["repeated", "decreasing", "nan", "two-columns", "text"],
+    ids=["repeated", "decreasing", "nan", "missing-column", "text", "one-row"],
 )
 def test_bad_irregularity_csv(tmp_path: Path, rows: str, pattern: str) -> None:
     (tmp_path / "profile.csv").write_text(rows)
@@ -203,7 +207,7 @@ def test_bad_irregularity_csv(tmp_path: Path, rows: str, pattern: str) -> None:
 
 
 def test_csv_path_is_relative_to_the_scenario(tmp_path: Path) -> None:
-    (tmp_path / "profile.csv").write_text("# position,left,right\n0.0,0,0\n1.0,1e-3,0\n")
+    (tmp_path / "profile.csv").write_text("# measured\n" + HEADER + "0.0,0,0\n1.0,1e-3,0\n")
     s = load_scenario(_write(tmp_path, 'kind = "none" => kind = "csv"\npath = "profile.csv"'))
     assert s.track.irregularity.path == (tmp_path / "profile.csv").resolve()
 

@@ -1,0 +1,1 @@
+"""Post-processing: acceleration statistics in Gal, spectra, the run report."""

@@ -1,0 +1,45 @@
+"""The wheel-rail interface: where each wheel is, the rail-top profile under it, the contact law.
+
+Penetration of wheel i (m, positive = compression), z up and displacements measured from the
+static equilibrium on smooth rigid track:
+``delta_i = delta0_i + w_rail(x_i) + r(x_i) - z_wheel_i`` where ``delta0`` is the law's static
+compression under the wheel's static load and ``r`` the rail-top irregularity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cosim.contact import ContactLaw
+from cosim.coupling.sides import Wheels
+
+
+class ContactInterface:
+    """Geometry and constitutive law of every wheel-rail contact of the train."""
+
+    def __init__(
+        self,
+        wheels: Wheels,
+        law: ContactLaw,
+        irregularity: Callable[[NDArray, NDArray], NDArray],
+        front_position: Callable[[float], float],
+    ) -> None:
+        self.wheels = wheels
+        self.law = law
+        self.irregularity = irregularity
+        self.front_position = front_position
+        self.delta0 = np.asarray(law.static_compression(wheels.static_loads), dtype=float)
+
+    def positions(self, time: float) -> NDArray:
+        """Wheel positions along the track at ``time``, m from the bridge start."""
+        return self.front_position(time) - self.wheels.offsets
+
+    def rail_top(self, x: NDArray) -> NDArray:
+        """Irregularity under each wheel at positions ``x`` (m)."""
+        return np.asarray(self.irregularity(x, self.wheels.rails), dtype=float)
+
+    def penetration(self, z_wheel: NDArray, w_rail: NDArray, r: NDArray) -> NDArray:
+        return self.delta0 + w_rail + r - z_wheel

@@ -1,0 +1,87 @@
+"""The time loop: predict the contact forces, let the scheme advance both sides, observe.
+
+It knows only protocols (vehicle, bridge stepper, scheme, observer), so the same loop runs
+every scheme and acceleration, any vehicle FMU and any bridge solver.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bridge_solver.stepping import BridgeStepper
+from cosim.coupling.interface import ContactInterface
+from cosim.coupling.schemes import StepResult
+from cosim.coupling.sides import ForceDrivenVehicle
+
+log = logging.getLogger(__name__)
+
+
+class Scheme(Protocol):
+    name: str
+
+    def advance(
+        self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
+    ) -> StepResult: ...
+
+
+class Observer(Protocol):
+    """Receives every converged step (e.g. the results recorder, a ROS publisher)."""
+
+    def record(
+        self,
+        step: int,
+        time: float,
+        x: NDArray,
+        result: StepResult,
+        bridge: BridgeStepper,
+        vehicle: ForceDrivenVehicle,
+    ) -> None: ...
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    dt: float
+    n_steps: int
+    extrapolation: str = "linear"
+    """Force predictor: "constant" (last forces) or "linear" (two last steps)."""
+
+
+def run_loop(
+    vehicle: ForceDrivenVehicle,
+    bridge: BridgeStepper,
+    interface: ContactInterface,
+    scheme: Scheme,
+    settings: LoopSettings,
+    observers: list[Observer],
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Advance ``settings.n_steps`` steps from t = 0; returns the number of steps completed.
+
+    An exception from a side or the scheme propagates after the observers have seen every
+    completed step, so results written so far stay valid.
+    """
+    dt = settings.dt
+    static = interface.wheels.static_loads
+    forces = static.copy()
+    previous = static.copy()
+    for step in range(settings.n_steps):
+        time = step * dt
+        x = interface.positions(time + dt)
+        r = interface.rail_top(x)
+        if settings.extrapolation == "linear" and step > 0:
+            guess = np.maximum(2.0 * forces - previous, 0.0)
+        else:
+            guess = forces
+        result = scheme.advance(step, time, dt, x, r, guess)
+        previous, forces = forces, result.forces
+        for observer in observers:
+            observer.record(step + 1, time + dt, x, result, bridge, vehicle)
+        if progress is not None:
+            progress(step + 1)
+    return settings.n_steps

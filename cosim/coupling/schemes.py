@@ -1,0 +1,166 @@
+"""Coupling schemes: what is exchanged when within one step (one small class each).
+
+Every scheme advances both sides from t to t + dt and returns the contact forces at t + dt
+that both sides have used, with the iteration count and final residual.
+
+- ``ImplicitScheme``: repeat the step with save/restore of both sides until the contact
+  forces are a fixed point of vehicle -> bridge -> contact law (the co-simulation then solves
+  the same discrete equations as a monolithic solver); an acceleration proposes each new
+  input.
+- ``JacobiScheme``: explicit, both sides step with the predicted forces at once.
+- ``GaussSeidelScheme``: explicit, the bridge steps first with the predicted forces, the
+  vehicle then steps with the forces computed from the new rail motion and its own
+  extrapolated wheel motion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bridge_solver.stepping import BridgeStepper
+from cosim.coupling.accel import Acceleration, InterfaceNewton, NewtonContext
+from cosim.coupling.convergence import AbsRelMeasure
+from cosim.coupling.errors import ConvergenceError, CouplingError
+from cosim.coupling.interface import ContactInterface
+from cosim.coupling.sides import ForceDrivenVehicle
+
+
+@dataclass
+class StepResult:
+    """What one coupled step produced (all at t + dt)."""
+
+    forces: NDArray
+    penetration: NDArray
+    z_wheel: NDArray
+    v_wheel: NDArray
+    w_rail: NDArray
+    iterations: int
+    residual: float
+
+
+class _Scheme:
+    """Shared plumbing: one evaluation of both sides for given input forces."""
+
+    def __init__(
+        self, vehicle: ForceDrivenVehicle, bridge: BridgeStepper, interface: ContactInterface
+    ) -> None:
+        self.vehicle = vehicle
+        self.bridge = bridge
+        self.interface = interface
+        self.rails = interface.wheels.rails
+
+    def _evaluate(self, time: float, dt: float, x: NDArray, r: NDArray, forces: NDArray):
+        """Step both sides with ``forces``; return penetration, wheel and rail motion."""
+        self.vehicle.step(time, dt, forces)
+        self.bridge.step(x, self.rails, -forces)
+        z, vz = self.vehicle.wheel_motion()
+        w_rail = self.bridge.rail_response(x, self.rails)[0]
+        delta = self.interface.penetration(z, w_rail, r)
+        if not np.all(np.isfinite(delta)):
+            bad = int(np.flatnonzero(~np.isfinite(delta))[0])
+            raise CouplingError(
+                f"non-finite wheel or rail displacement at t = {time + dt:.6f} s, wheel {bad + 1}"
+            )
+        return delta, z, vz, w_rail
+
+
+class ImplicitScheme(_Scheme):
+    """Iterate each step to convergence (needs save/restore on both sides)."""
+
+    name = "implicit"
+
+    def __init__(
+        self,
+        vehicle: ForceDrivenVehicle,
+        bridge: BridgeStepper,
+        interface: ContactInterface,
+        acceleration: Acceleration,
+        force_measure: AbsRelMeasure,
+        displacement_measure: AbsRelMeasure,
+        max_iterations: int,
+    ) -> None:
+        super().__init__(vehicle, bridge, interface)
+        if not vehicle.can_rollback:
+            raise CouplingError(
+                "the implicit scheme needs fmi2GetFMUstate/SetFMUstate: this vehicle FMU "
+                "cannot roll back; use coupling.scheme = 'jacobi' or 'gauss-seidel'"
+            )
+        self.acceleration = acceleration
+        self.force_measure = force_measure
+        self.displacement_measure = displacement_measure
+        self.max_iterations = max_iterations
+        self._newton = isinstance(acceleration, InterfaceNewton)
+
+    def advance(
+        self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
+    ) -> StepResult:
+        vehicle_state = self.vehicle.save_state()
+        bridge_state = self.bridge.save_state()
+        flexibility = None
+        if self._newton:
+            flexibility = self.bridge.contact_flexibility(x, self.rails) + self.vehicle.compliance(
+                dt
+            )
+        forces = guess
+        last_delta = None
+        for iteration in range(1, self.max_iterations + 1):
+            if iteration > 1:
+                self.vehicle.restore_state(vehicle_state)
+                self.bridge.restore_state(bridge_state)
+            delta, z, vz, w_rail = self._evaluate(time, dt, x, r, forces)
+            h, tangent = self.interface.law.force(delta)
+            force_ok = self.force_measure.measure(forces, h)
+            disp_ok = last_delta is None or self.displacement_measure.measure(last_delta, delta)
+            if force_ok and disp_ok:
+                self.acceleration.window_done()
+                return StepResult(forces, delta, z, vz, w_rail, iteration, self.force_measure.norm)
+            last_delta = delta
+            if self._newton:
+                self.acceleration.context = NewtonContext(flexibility, tangent)
+            forces = self.acceleration.update(forces, h)
+        raise ConvergenceError(
+            step,
+            time + dt,
+            self.max_iterations,
+            self.force_measure.worst,
+            self.force_measure.norm,
+        )
+
+
+class JacobiScheme(_Scheme):
+    """Explicit: both sides step once with the predicted forces."""
+
+    name = "jacobi"
+
+    def advance(
+        self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
+    ) -> StepResult:
+        delta, z, vz, w_rail = self._evaluate(time, dt, x, r, guess)
+        h, _ = self.interface.law.force(delta)
+        return StepResult(h, delta, z, vz, w_rail, 1, float(np.max(np.abs(h - guess), initial=0)))
+
+
+class GaussSeidelScheme(_Scheme):
+    """Explicit, staggered: bridge first, then the vehicle with forces from the new rail motion."""
+
+    name = "gauss-seidel"
+
+    def advance(
+        self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
+    ) -> StepResult:
+        self.bridge.step(x, self.rails, -guess)
+        w_rail = self.bridge.rail_response(x, self.rails)[0]
+        z0, v0 = self.vehicle.wheel_motion()
+        delta_pred = self.interface.penetration(z0 + dt * v0, w_rail, r)
+        forces, _ = self.interface.law.force(delta_pred)
+        self.vehicle.step(time, dt, forces)
+        z, vz = self.vehicle.wheel_motion()
+        delta = self.interface.penetration(z, w_rail, r)
+        if not np.all(np.isfinite(delta)):
+            raise CouplingError(f"non-finite wheel displacement at t = {time + dt:.6f} s")
+        return StepResult(
+            forces, delta, z, vz, w_rail, 1, float(np.max(np.abs(forces - guess), initial=0))
+        )

@@ -1,0 +1,88 @@
+"""From the scenario's track, motion and contact settings to the interface objects."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.contact import ContactLaw, make_contact_law
+from cosim.scenario import (
+    BumpIrregularity,
+    CsvIrregularity,
+    PsdIrregularity,
+    Scenario,
+    WaveIrregularity,
+)
+from cosim.track.irregularity import (
+    CosineWave,
+    GriddedProfile,
+    NoIrregularity,
+    bump,
+    random_profile,
+)
+from cosim.track.measured import read_profile_csv
+from cosim.track.motion import Braking, ConstantSpeed, TrainMotion
+from cosim.track.psd import psd_by_name
+
+_RAILS = {"both": (0, 1), "left": (0,), "right": (1,)}
+
+
+def track_extent(scenario: Scenario) -> tuple[float, float]:
+    """First and last position of the track, m from the bridge start."""
+    t = scenario.track
+    return -t.approach_length, scenario.bridge.length + t.exit_length
+
+
+def build_irregularity(scenario: Scenario) -> NoIrregularity | CosineWave | GriddedProfile:
+    """The rail-top profile ``r(x, rail)`` of both rails (m, z up)."""
+    irr = scenario.track.irregularity
+    x0, x1 = track_extent(scenario)
+    if isinstance(irr, PsdIrregularity):
+        length = x1 - x0
+        return random_profile(
+            psd_by_name(irr.spectrum),
+            x_start=x0,
+            x_end=x1,
+            lambda_min=irr.wavelength_min,
+            lambda_max=min(irr.wavelength_max, length),
+            seed=irr.seed,
+        )
+    if isinstance(irr, BumpIrregularity):
+        return bump(irr.length, irr.height, irr.position - irr.length / 2, _RAILS[irr.rails])
+    if isinstance(irr, WaveIrregularity):
+        start = x0 if irr.start is None else irr.start
+        end = x1 if irr.end is None else irr.end
+        n_waves = max(1, int(np.floor((end - start) / irr.wavelength)))
+        return CosineWave(
+            irr.wavelength,
+            irr.amplitude,
+            start,
+            start + n_waves * irr.wavelength,
+            _RAILS[irr.rails],
+        )
+    if isinstance(irr, CsvIrregularity):
+        return read_profile_csv(irr.path)
+    return NoIrregularity()
+
+
+def build_motion(scenario: Scenario) -> TrainMotion:
+    """Prescribed position of the train front over time."""
+    m = scenario.motion
+    if m.braking is None:
+        return ConstantSpeed(m.speed, m.start_position)
+    return Braking(
+        m.speed,
+        m.start_position,
+        m.braking.deceleration,
+        t_brake=m.braking.from_time,
+        x_brake=m.braking.from_position,
+    )
+
+
+def build_contact_law(scenario: Scenario, static_loads: np.ndarray) -> ContactLaw:
+    """The scenario's penalty law, linearised at each wheel's static load where asked."""
+    c = scenario.contact
+    if c.law == "linear":
+        return make_contact_law("linear", stiffness=c.stiffness)
+    if c.law == "linearised-hertz":
+        return make_contact_law("linearised-hertz", static_load=static_loads, radius=c.wheel_radius)
+    return make_contact_law("hertz", radius=c.wheel_radius)
