@@ -269,8 +269,10 @@ def constraint_transformation(
             cols.append(dm[has_rot][:, 3:].ravel())
             vals.append(np.ones(ds_r.size))
 
-    for decks, rails in constraints.rail_links:
-        _rail_link_terms(node_dofs, node_xyz, decks, rails, lookup, claim, rows, cols, vals)
+    if constraints.rail_links:  # all at once: two rails on one deck node share its uz and rx
+        decks = np.concatenate([d for d, _ in constraints.rail_links])
+        rails = np.concatenate([r for _, r in constraints.rail_links])
+        _rail_link_terms(node_xyz, decks, rails, owner, lookup, claim, rows, cols, vals)
 
     dependent = owner != ""
     independent = np.flatnonzero(~dependent)
@@ -300,8 +302,12 @@ def constraint_transformation(
     return T, free_node_dofs
 
 
-def _rail_link_terms(node_dofs, node_xyz, decks, rails, lookup, claim, rows, cols, vals) -> None:
-    """Triplets of :meth:`Constraints.rail_link` (see there); appends to rows/cols/vals."""
+def _rail_link_terms(node_xyz, decks, rails, owner, lookup, claim, rows, cols, vals) -> None:
+    """Triplets of :meth:`Constraints.rail_link` (see there); appends to rows/cols/vals.
+
+    Where the deck node's uz or rx is already constrained (a support), the rail's uz follows
+    the deck as in a plain rigid link instead.
+    """
     dm = lookup(decks, np.arange(6), "rail_link deck")
     off = node_xyz[rails] - node_xyz[decks]
     dx, dy, dz = off[:, 0], off[:, 1], off[:, 2]
@@ -318,6 +324,15 @@ def _rail_link_terms(node_dofs, node_xyz, decks, rails, lookup, claim, rows, col
         rows.append(dr[:, cr])
         cols.append(dm[:, cd])
         vals.append(coef)
+    blocked = (owner[dm[:, 2]] != "") | (owner[dm[:, 3]] != "")
+    if np.any(blocked):  # w_r = w_d + dy theta_x - dx theta_y
+        claim(dr[blocked, 2], "rail_link")
+        for cd, coef in ((2, one), (3, dy), (4, -dx)):
+            rows.append(dr[blocked, 2])
+            cols.append(dm[blocked, cd])
+            vals.append(coef[blocked])
+    keep = np.flatnonzero(~blocked)
+    decks, dm, dr, dx, dy, one = decks[keep], dm[keep], dr[keep], dx[keep], dy[keep], one[keep]
     # Deck side: group the links by deck node (first and second rail on it).
     order = np.argsort(decks, kind="stable")
     sd = decks[order]
