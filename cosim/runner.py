@@ -1,0 +1,192 @@
+"""One co-simulation run: a pure function of its scenario (plus the code version).
+
+Builds the bridge, the vehicle FMU, the track and the coupling from the scenario, runs the
+loop, and writes the run folder: ``results.h5``, ``scenario.toml``, ``report.md`` with its
+figures and ``summary.json``. Whatever happens mid-run, the results file is written with
+every completed step and its ``status`` says how the run ended.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import logging
+import math
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cosim import __version__
+from cosim.bridge_factory import build_bridge, build_stepper
+from cosim.coupling.accel import ACCELERATIONS
+from cosim.coupling.convergence import AbsRelMeasure
+from cosim.coupling.interface import ContactInterface
+from cosim.coupling.loop import LoopSettings, run_loop
+from cosim.coupling.schemes import GaussSeidelScheme, ImplicitScheme, JacobiScheme
+from cosim.errors import NotImplementedYetError
+from cosim.results import ResultsRecorder, git_revision
+from cosim.scenario import Scenario
+from cosim.track.motion import end_time as motion_end_time
+from cosim.track_factory import build_contact_law, build_irregularity, build_motion
+from cosim.vehicle import open_vehicle, vehicle_fmu_path
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class RunOutcome:
+    """Where a run wrote its files and how it ended."""
+
+    run_dir: Path
+    results: Path
+    report: Path | None
+    summary: dict
+    error: BaseException | None
+
+
+def make_run_dir(scenario: Scenario, out: Path | None) -> Path:
+    """``out``, or ``<output.directory>/<scenario>-<UTC timestamp>`` (never reused)."""
+    if out is None:
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+        out = scenario.output.directory / f"{scenario.name}-{stamp}"
+        n = 1
+        while out.exists():
+            n += 1
+            out = scenario.output.directory / f"{scenario.name}-{stamp}-{n}"
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _acceleration(scenario: Scenario):
+    c = scenario.coupling
+    if c.acceleration == "newton":
+        return ACCELERATIONS["newton"]()
+    if c.acceleration == "iqn-ils":
+        return ACCELERATIONS["iqn-ils"](c.relaxation, c.iqn_reuse, c.iqn_filter)
+    return ACCELERATIONS[c.acceleration](c.relaxation)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path | None = None,
+    *,
+    scenario_text: str = "",
+    progress: Callable[[int, int], None] | None = None,
+    report: bool | None = None,
+) -> RunOutcome:
+    """Run ``scenario`` end to end and write its run folder (see the module docstring)."""
+    run_dir = make_run_dir(scenario, out)
+    (run_dir / "scenario.toml").write_text(scenario_text or "")
+    integ = scenario.integrator
+    model = build_bridge(scenario)
+    bridge = build_stepper(scenario, model, integ)
+    vehicle = open_vehicle(scenario, integ, vehicle_fmu_path(scenario))
+    try:
+        wheels = vehicle.wheels
+        law = build_contact_law(scenario, wheels.static_loads)
+        motion = build_motion(scenario)
+        interface = ContactInterface(
+            wheels, law, build_irregularity(scenario), lambda t: float(motion.position(t))
+        )
+        _require_start_off_the_bridge(interface, model)
+        t_end = (
+            motion_end_time(
+                motion, float(wheels.offsets.max()), model.length, integ.free_vibration_time
+            )
+            if integ.end_time == "auto"
+            else float(integ.end_time)
+        )
+        n_steps = math.ceil(t_end / integ.dt - 1e-9)
+        scheme = _scheme(scenario, vehicle, bridge, interface)
+        metadata = {
+            "scenario_name": scenario.name,
+            "scenario_toml": scenario_text,
+            "scenario_json": scenario.model_dump_json(),
+            "cosim_version": __version__,
+            "git_revision": git_revision(),
+            "numpy_version": np.__version__,
+            "dt": integ.dt,
+            "alpha": integ.alpha,
+            "bridge_length": model.length,
+            "speed": scenario.motion.speed,
+            "scheme": scenario.coupling.scheme,
+            "acceleration": scenario.coupling.acceleration,
+            "bridge_solver": scenario.bridge.solver,
+            "n_bridge_dof": model.n_dof,
+        }
+        if hasattr(bridge, "basis"):
+            metadata["n_modes"] = int(bridge.basis.omega.size)
+        recorder = ResultsRecorder(
+            run_dir / "results.h5",
+            n_steps,
+            wheels,
+            model.observation_points,
+            vehicle.n_cars,
+            metadata,
+        )
+        recorder.set_initial(interface.positions(0.0), interface.delta0)
+        log.info("run %s: %d steps of %g s, %d wheels", scenario.name, n_steps, integ.dt, wheels.n)
+        settings = LoopSettings(integ.dt, n_steps, scenario.coupling.extrapolation)
+        error: BaseException | None = None
+        status = "completed"
+        started = _time.perf_counter()
+        try:
+            run_loop(
+                vehicle,
+                bridge,
+                interface,
+                scheme,
+                settings,
+                [recorder],
+                None if progress is None else (lambda k: progress(k, n_steps)),
+            )
+        except BaseException as exc:
+            error = exc
+            status = f"failed at step {recorder.completed + 1}: {exc}"
+            log.error("run %s %s", scenario.name, status)
+        finally:
+            recorder.metadata["wall_time_s"] = _time.perf_counter() - started
+            results = recorder.close(status)
+    finally:
+        vehicle.close()
+    report_path = None
+    from cosim.analysis.report import summarise, write_report
+
+    if (scenario.output.report if report is None else report) and recorder.completed > 0:
+        report_path = write_report(results, run_dir, scenario.output.lowpass_hz)
+    summary = summarise(results, scenario.output.lowpass_hz)
+    if error is not None and not isinstance(error, Exception):
+        raise error  # KeyboardInterrupt / SystemExit after the files are safe
+    return RunOutcome(run_dir, results, report_path, summary, error)
+
+
+def _scheme(scenario: Scenario, vehicle, bridge, interface):
+    c = scenario.coupling
+    if c.scheme == "jacobi":
+        return JacobiScheme(vehicle, bridge, interface)
+    if c.scheme == "gauss-seidel":
+        return GaussSeidelScheme(vehicle, bridge, interface)
+    tol = c.tolerance
+    return ImplicitScheme(
+        vehicle,
+        bridge,
+        interface,
+        _acceleration(scenario),
+        AbsRelMeasure("force", tol.force_abs, tol.force_rel),
+        AbsRelMeasure("penetration", tol.displacement_abs, tol.displacement_rel),
+        c.max_iterations,
+    )
+
+
+def _require_start_off_the_bridge(interface: ContactInterface, model) -> None:
+    """Starting on the bridge needs its static state under the train (not implemented yet)."""
+    x = interface.positions(0.0)
+    lo = min(float(r.x[0]) for r in model.rails)
+    hi = max(float(r.x[-1]) for r in model.rails)
+    if np.any((x >= lo) & (x <= hi)):
+        raise NotImplementedYetError(
+            "motion.start_position (a train starting on the bridge or its transitions)",
+            float(interface.front_position(0.0)),
+        )
