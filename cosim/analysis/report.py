@@ -126,6 +126,7 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
         "dominant frequencies (Hz) |",
         "|---|---|---|---|---|---|",
     ]
+    figures: list[str] = []
     with h5py.File(results, "r") as f:
         t = f["time"][()]
         fs = 1.0 / float(f.attrs["dt"])
@@ -150,7 +151,7 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
             fig.tight_layout()
             fig.savefig(fig_dir / f"{name}.png", dpi=110)
             plt.close(fig)
-            lines += ["", f"![{name}](figures/{name}.png)"]
+            figures += ["", f"![{name}](figures/{name}.png)"]
         force = f["contact/force"][()]
         car = f["vehicle/car_acceleration"][()]
         reduction = f["contact/load_reduction_max"][()]
@@ -165,6 +166,7 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
         fig.tight_layout()
         fig.savefig(fig_dir / "contact_and_car.png", dpi=110)
         plt.close(fig)
+    lines += figures
     lines += [
         "",
         "## Contact and vehicle",
