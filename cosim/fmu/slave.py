@@ -128,12 +128,15 @@ class VehicleSlave:
         for f in (self._set_real, self._get_real, self._do_step):
             f.restype = ctypes.c_int
         self.time = start_time
-        self._check(dll.fmi2SetupExperiment(self._c, 0, ctypes.c_double(0.0),
-                                            ctypes.c_double(start_time), 0,
-                                            ctypes.c_double(0.0)), "fmi2SetupExperiment")
-        self.set_parameters(parameters or {})
-        self._check(dll.fmi2EnterInitializationMode(self._c), "fmi2EnterInitializationMode")
-        self._check(dll.fmi2ExitInitializationMode(self._c), "fmi2ExitInitializationMode")
+        try:
+            self._call("fmi2SetupExperiment", 0, ctypes.c_double(0.0),
+                       ctypes.c_double(start_time), 0, ctypes.c_double(0.0))
+            self.set_parameters(parameters or {})
+            self._call("fmi2EnterInitializationMode")
+            self._call("fmi2ExitInitializationMode")
+        except BaseException:
+            self.close()
+            raise
 
     # ------------------------------------------------------------------ plumbing
 

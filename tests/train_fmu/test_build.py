@@ -1,0 +1,71 @@
+"""Build, cache and validation of the train FMU (fmpy's validator and a second importer)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from train_fmu.build import build_fmu
+from train_fmu.errors import FmuBuildError
+
+
+@pytest.mark.parametrize("n_cars", [1, 16])
+def test_fmpy_validate_reports_no_problems(train_fmu: Callable[[int], Path], n_cars: int) -> None:
+    assert validate_fmu(str(train_fmu(n_cars))) == []
+
+
+def test_variables_follow_the_contract(train_fmu: Callable[[int], Path]) -> None:
+    md = read_model_description(str(train_fmu(2)))
+    names = {v.name: v for v in md.modelVariables}
+    # 8 wheels per car, cars numbered from 1, wheels from 1 (docs/vehicle-fmu-contract.md)
+    for i in range(1, 17):
+        assert names[f"wheel[{i}].F"].causality == "input"
+        assert names[f"wheel[{i}].z"].causality == "output"
+        assert names[f"wheel[{i}].vz"].causality == "output"
+    assert "wheel[17].F" not in names
+    for k in (1, 2):
+        for key in ("az", "az_front", "az_rear"):
+            assert names[f"car[{k}].{key}"].causality == "output"
+    assert names["n_cars"].start == "2"
+    cs = md.coSimulation
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate and cs.providesDirectionalDerivative
+
+
+def test_cache_returns_the_same_file_without_rebuilding(tmp_path: Path) -> None:
+    first = build_fmu(1, cache_dir=tmp_path)
+    stamp = first.stat().st_mtime_ns
+    again = build_fmu(1, cache_dir=tmp_path)
+    assert again == first and again.stat().st_mtime_ns == stamp
+    copy = build_fmu(1, out=tmp_path / "out" / "train.fmu", cache_dir=tmp_path)
+    assert copy.read_bytes() == first.read_bytes()
+
+
+@pytest.mark.parametrize("n_cars", [0, 33, 2.5])
+def test_n_cars_out_of_range_is_rejected(tmp_path: Path, n_cars: int) -> None:
+    with pytest.raises(FmuBuildError, match=rf"n_cars = {n_cars}, must be an integer in 1\.\.32"):
+        build_fmu(n_cars, cache_dir=tmp_path)
+
+
+def test_libcosimpy_imports_and_steps_the_fmu(train_fmu: Callable[[int], Path]) -> None:
+    """libcosim (an independent FMI importer) runs the FMU; an extra 1 kN on wheel 1 lifts it."""
+    libcosimpy = pytest.importorskip("libcosimpy.CosimExecution")
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    fmu = train_fmu(1)
+    names = {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+    execution = libcosimpy.CosimExecution.from_step_size(step_size=int(1e6))  # 1 ms in ns
+    index = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="train"))
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    f_ref = names["wheel[1].F"].valueReference
+    z_refs = [names[f"wheel[{i}].z"].valueReference for i in (1, 2)]
+    assert execution.real_initial_value(index, f_ref, 55512.0 + 1000.0)
+    assert execution.step(50)
+    z1, z2 = observer.last_real_values(index, z_refs)
+    assert z1 > 0.0  # upward force on wheel 1 moves its contact point up
+    assert z1 > abs(z2)  # the other wheel of the same axle moves less (roll)
