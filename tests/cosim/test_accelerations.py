@@ -1,0 +1,109 @@
+"""Accelerations of the implicit scheme on a linear interface problem with a closed-form answer.
+
+The coupled contact problem of two linear sides and a linear penalty law is the fixed point
+``F = k (d_free - G F)``, whose solution is ``F* = (I + k G)^-1 k d_free`` (linear algebra).
+Known properties of the methods give the iteration counts asserted below.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim.coupling.accel import (
+    ACCELERATIONS,
+    AitkenAcceleration,
+    ConstantRelaxation,
+    InterfaceNewton,
+    IQNILSAcceleration,
+    NewtonContext,
+)
+from cosim.coupling.accel.iqn_ils import filtered_least_squares
+
+
+def _problem(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n))
+    G = (A @ A.T / n + np.eye(n)) * 1e-9  # SPD flexibility, m/N
+    k = np.full(n, 1.1e9)  # N/m
+    d_free = rng.uniform(1e-5, 1e-4, size=n)  # m
+    exact = np.linalg.solve(np.eye(n) + k[:, None] * G, k * d_free)
+
+    def H(F):
+        return k * (d_free - G @ F)
+
+    return G, k, H, exact
+
+
+def _iterate(accel, H, x0, max_it=200, tol=1e-9, context=None):
+    x = x0
+    for it in range(1, max_it + 1):
+        h = H(x)
+        if np.max(np.abs(h - x)) <= tol * np.max(np.abs(h)):
+            return x, it
+        if context is not None:
+            accel.context = context
+        x = accel.update(x, h)
+    raise AssertionError(f"no convergence in {max_it} iterations")
+
+
+def test_newton_is_exact_in_one_update_for_a_linear_problem() -> None:
+    G, k, H, exact = _problem(8)
+    x, evaluations = _iterate(InterfaceNewton(), H, np.zeros(8), context=NewtonContext(G, k))
+    # one update, then the evaluation that confirms it
+    assert evaluations == 2
+    np.testing.assert_allclose(x, exact, rtol=1e-12)
+
+
+def test_iqn_ils_converges_within_n_plus_two_evaluations() -> None:
+    # For a linear map, IQN-ILS reproduces the exact inverse Jacobian on the span of its n
+    # secant columns (Degroote et al. 2009): exact after the (n+1)-th update at the latest.
+    n = 5
+    _, _, H, exact = _problem(n)
+    x, evaluations = _iterate(IQNILSAcceleration(omega=0.1), H, np.zeros(n))
+    assert evaluations <= n + 2
+    np.testing.assert_allclose(x, exact, rtol=1e-8)
+
+
+def test_aitken_is_exact_on_a_scalar_linear_problem() -> None:
+    # Scalar linear map h = a - b x: the Aitken factor after one secant step is exactly
+    # 1/(1+b), which lands on the fixed point (Irons & Tuck 1969).
+    a, b = 3.0, 7.0
+    x, evaluations = _iterate(AitkenAcceleration(0.1), lambda x: a - b * x, np.zeros(1))
+    assert evaluations == 3
+    np.testing.assert_allclose(x, [a / (1 + b)], rtol=1e-12)
+
+
+def test_constant_relaxation_contracts_with_the_predicted_rate() -> None:
+    # x_{k+1} - x* = (1 - w (1 + b)) (x_k - x*) for h = a - b x.
+    a, b, w = 1.0, 0.5, 0.4
+    accel = ConstantRelaxation(w)
+    x = np.zeros(1)
+    err = [abs(x[0] - a / (1 + b))]
+    for _ in range(5):
+        x = accel.update(x, a - b * x)
+        err.append(abs(x[0] - a / (1 + b)))
+    np.testing.assert_allclose(np.array(err[1:]) / np.array(err[:-1]), abs(1 - w * (1 + b)))
+
+
+def test_qr_filter_drops_a_dependent_column() -> None:
+    V = np.array([[1.0, 2.0, 0.0], [0.0, 0.0, 1.0], [1.0, 2.0, 0.0], [0.0, 0.0, 0.0]])
+    c, keep = filtered_least_squares(V, np.array([1.0, 1.0, 1.0, 0.0]), 1e-10)
+    assert list(keep) == [0, 2]
+    np.testing.assert_allclose(V[:, keep] @ c, -np.array([1.0, 1.0, 1.0, 0.0]), atol=1e-12)
+
+
+@pytest.mark.parametrize("omega", [0.0, 1.5, -0.1])
+def test_relaxation_factor_out_of_range_is_refused(omega: float) -> None:
+    for cls in (ConstantRelaxation, AitkenAcceleration, IQNILSAcceleration):
+        with pytest.raises(ValueError, match=r"coupling\.relaxation"):
+            cls(omega)
+
+
+def test_every_scenario_name_has_a_class() -> None:
+    from typing import get_args
+
+    from cosim.scenario import Coupling
+
+    names = get_args(Coupling.model_fields["acceleration"].annotation)
+    assert set(names) == set(ACCELERATIONS)
