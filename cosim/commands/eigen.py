@@ -1,0 +1,51 @@
+"""``cosim eigen``: natural frequencies, mode kinds and participation of a scenario's bridge."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.command(
+    "eigen",
+    epilog="\b\nExamples:\n  cosim eigen scenarios/shinkansen-viaduct.toml --block 1 --modes 20\n"
+    "  cosim eigen scenarios/quick.toml --json --plot logs/modes",
+)
+@click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--block", type=click.IntRange(min=1), help="Analyse one viaduct block alone.")
+@click.option("--modes", default=10, show_default=True, type=click.IntRange(min=1))
+@click.option("--json", "as_json", is_flag=True, help="Print the modes as JSON.")
+@click.option(
+    "--plot",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Write one PNG per mode shape into this folder (never overwrites).",
+)
+def eigen_cmd(
+    scenario: Path, block: int | None, modes: int, as_json: bool, plot: Path | None
+) -> None:
+    """Eigen analysis of the scenario's bridge (or one block): frequency, kind, effective mass."""
+    from bridge_solver.eigen import DIRECTIONS, modal_analysis, plot_modes, result_records
+    from bridge_solver.errors import BridgeSolverError
+    from cosim.bridge_factory import build_bridge
+    from cosim.scenario import load_scenario
+
+    loaded = load_scenario(scenario)
+    try:
+        model = build_bridge(loaded, block)
+        result = modal_analysis(model, modes)
+        written = plot_modes(model, result, plot) if plot is not None else []
+    except BridgeSolverError as exc:
+        raise click.ClickException(f"{scenario}: {exc}") from None
+    records = result_records(result)
+    if as_json:
+        click.echo(json.dumps({"model": model.name, "n_dof": model.n_dof, "modes": records}))
+        return
+    click.echo(f"{model.name}: {model.n_dof} DOFs, effective mass ratio per direction")
+    click.echo(f"{'mode':>4} {'f (Hz)':>9}  {'kind':<18}" + "".join(f"{d:>7}" for d in DIRECTIONS))
+    for r in records:
+        shares = "".join(f"{r['participation'][d]:7.3f}" for d in DIRECTIONS)
+        click.echo(f"{r['mode']:4d} {r['frequency_hz']:9.3f}  {r['kind']:<18}{shares}")
+    for path in written:
+        click.echo(f"wrote {path}")
