@@ -1,0 +1,140 @@
+"""MCAP writer in the rosbag2 layout (profile ``ros2``), on top of the ``mcap`` library.
+
+Layout, as rosbag2's MCAP storage plugin writes it: header profile ``ros2``; one schema per
+message type (name ``pkg/msg/Type``, encoding ``ros2msg``, data = definition with dependencies);
+one channel per topic (message encoding ``cdr``, metadata ``offered_qos_profiles`` = YAML list
+and ``topic_type_hash`` = ``RIHS01_...``); zstd-compressed chunks; summary with statistics,
+chunk and message indexes. Times are integer ns. An existing file is never overwritten.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+from importlib.metadata import version
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+from mcap.writer import CompressionType, Writer
+
+from ros_nodes.errors import RecordingError
+from ros_nodes.msgdefs import leading_stamp, normalize_type, schema_text
+
+logger = logging.getLogger(__name__)
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """Stamp (ns) at the start of a CDR payload whose first field is a Time, else None."""
+    if len(data) < 12:
+        return None
+    fmt = "<iI" if data[1] & 1 else ">iI"  # encapsulation id 0x0001 = CDR little endian
+    sec, nsec = struct.unpack_from(fmt, data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class ChannelInfo:
+    """One registered topic: its id, type, whether it carries a leading stamp, and a counter."""
+
+    __slots__ = ("channel_id", "count", "msgtype", "stamped", "topic")
+
+    def __init__(self, channel_id: int, topic: str, msgtype: str, stamped: bool) -> None:
+        self.channel_id = channel_id
+        self.topic = topic
+        self.msgtype = msgtype
+        self.stamped = stamped
+        self.count = 0
+
+
+class Ros2McapWriter:
+    """Write serialized ROS 2 messages into a new MCAP file; use as a context manager.
+
+    Args:
+        path: file to create; it must not exist.
+        chunk_size: uncompressed bytes per chunk.
+        compression: "zstd", "lz4" or "none".
+
+    Raises:
+        RecordingError: the file exists or cannot be created.
+    """
+
+    def __init__(
+        self, path: str | Path, *, chunk_size: int = 1 << 20, compression: str = "zstd"
+    ) -> None:
+        self.path = Path(path)
+        kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                 "none": CompressionType.NONE}
+        if compression not in kinds:
+            msg = f"{self.path}: compression {compression!r} unknown, use one of {sorted(kinds)}"
+            raise RecordingError(msg)
+        try:
+            self._file: BinaryIO | None = open(self.path, "xb")  # closed in close()
+        except FileExistsError:
+            msg = f"{self.path}: file exists, refusing to overwrite it"
+            raise RecordingError(msg) from None
+        except OSError as exc:
+            msg = f"{self.path}: cannot create recording: {exc.strerror}"
+            raise RecordingError(msg) from None
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=kinds[compression])
+        self._writer.start(
+            profile="ros2", library=f"cosim-tbi ros_nodes; mcap-python {version('mcap')}"
+        )
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, ChannelInfo] = {}
+        self.message_count = 0
+
+    @property
+    def channels(self) -> dict[str, ChannelInfo]:
+        """Registered topics by name."""
+        return self._channels
+
+    def add_channel(
+        self, topic: str, msgtype: str, *, offered_qos_yaml: str = "", type_hash: str = ""
+    ) -> ChannelInfo:
+        """Register ``topic`` (once) with its type, offered QoS YAML and type hash."""
+        if topic in self._channels:
+            return self._channels[topic]
+        msgtype = normalize_type(msgtype)
+        if msgtype not in self._schemas:
+            definition = schema_text(msgtype).encode()
+            self._schemas[msgtype] = self._writer.register_schema(msgtype, "ros2msg", definition)
+        metadata = {"offered_qos_profiles": offered_qos_yaml, "topic_type_hash": type_hash}
+        cid = self._writer.register_channel(topic, "cdr", self._schemas[msgtype], metadata)
+        info = ChannelInfo(cid, topic, msgtype, leading_stamp(msgtype))
+        self._channels[topic] = info
+        return info
+
+    def write(self, channel: ChannelInfo, data: bytes, log_time_ns: int) -> None:
+        """Append one CDR message; publish time is its header stamp when it has one."""
+        publish = header_stamp_ns(data) if channel.stamped else None
+        self._writer.add_message(
+            channel.channel_id,
+            log_time=log_time_ns,
+            data=data,
+            publish_time=log_time_ns if publish is None else publish,
+            sequence=channel.count,
+        )
+        channel.count += 1
+        self.message_count += 1
+
+    def close(self) -> None:
+        """Write the summary and indexes and close the file (idempotent)."""
+        if self._file is None:
+            return
+        try:
+            self._writer.finish()
+        finally:
+            self._file.close()
+            self._file = None
+        logger.info("%s: closed with %d messages", self.path, self.message_count)
+
+    def __enter__(self) -> Ros2McapWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()

@@ -1,0 +1,254 @@
+"""Simulation node: advances a :class:`~ros_nodes.source.SampleSource` and publishes its streams.
+
+Per solver step, in simulated time: ``/clock`` (rosgraph_msgs/Clock), one sensor_msgs/Imu per
+observation point on ``/bridge/<point>/imu`` (after that point's sensor model), optional car-body
+IMUs on ``/train/car<k>/imu`` and a diagnostic_msgs/DiagnosticArray on ``/diagnostics``. Every
+publisher is RELIABLE / KEEP_ALL (:func:`ros_nodes.qos.lossless_qos`). Before the first message
+the node waits until each awaited topic has ``wait_subscribers`` matched subscriptions, and
+after the last one until every subscriber has acknowledged every message, so a recorder that
+was matched at the start receives everything.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu
+
+from ros_nodes import messages
+from ros_nodes.errors import RosGraphError
+from ros_nodes.qos import lossless_qos
+from ros_nodes.sensor import SensorModel, SensorSpec, ideal
+from ros_nodes.source import SampleSource
+
+logger = logging.getLogger(__name__)
+
+DIAGNOSTICS_TOPIC = "/diagnostics"
+CLOCK_TOPIC = "/clock"
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """How the simulation node publishes.
+
+    Attributes:
+        sensors: point name (or ``car<k>``) -> sensor spec; unlisted ones are ideal sensors
+            (every solver sample, gravity included, no noise).
+        real_time_factor: None = as fast as possible; r > 0 paces simulated time at r x wall.
+        publish_cars: publish /train/car<k>/imu when the source reports car bodies.
+        publish_diagnostics: publish /diagnostics when the source reports diagnostics.
+        wait_topics: topics that must be matched before the first message; None = all topics.
+        wait_subscribers: subscriptions each awaited topic needs (0 = do not wait).
+        match_timeout_s: how long to wait for the subscriptions.
+        ack_timeout_s: how long to wait at the end for all acknowledgements.
+    """
+
+    sensors: Mapping[str, SensorSpec] = field(default_factory=dict)
+    real_time_factor: float | None = None
+    publish_cars: bool = True
+    publish_diagnostics: bool = True
+    wait_topics: Sequence[str] | None = None
+    wait_subscribers: int = 1
+    match_timeout_s: float = 30.0
+    ack_timeout_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if self.real_time_factor is not None and not self.real_time_factor > 0.0:
+            msg = f"real_time_factor = {self.real_time_factor!r}, must be > 0 or None"
+            raise RosGraphError(msg)
+        if self.wait_subscribers < 0:
+            raise RosGraphError(f"wait_subscribers = {self.wait_subscribers!r}, must be >= 0")
+
+
+@dataclass
+class SimulationSummary:
+    """What a run published: steps, last simulated time, messages per topic."""
+
+    steps: int = 0
+    sim_time_s: float = 0.0
+    wall_time_s: float = 0.0
+    published: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def total_messages(self) -> int:
+        return sum(self.published.values())
+
+
+class _Stream:
+    """One IMU stream: publisher, sensor model, frame."""
+
+    __slots__ = ("frame_id", "model", "publisher", "topic", "variance")
+
+    def __init__(self, topic: str, publisher: Publisher, model: SensorModel) -> None:
+        self.topic = topic
+        self.publisher = publisher
+        self.model = model
+        self.frame_id = model.spec.frame_id
+        self.variance = model.spec.variance_m2_s4
+
+
+class SimulationNode:
+    """rclpy node publishing a sample source; create inside an initialised context."""
+
+    def __init__(
+        self, context: Context, source: SampleSource, config: SimulationConfig | None = None
+    ) -> None:
+        self.config = config or SimulationConfig()
+        self.source = source
+        self.node = Node(
+            "cosim_simulation",
+            context=context,
+            enable_rosout=False,
+            start_parameter_services=False,
+        )
+        qos: QoSProfile = lossless_qos()
+        self._clock = self.node.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self._points: dict[str, _Stream] = {}
+        for name in source.point_names:
+            spec = self.config.sensors.get(name) or ideal(messages.point_frame(name))
+            topic = messages.point_topic(name)
+            self._points[name] = _Stream(
+                topic, self.node.create_publisher(Imu, topic, qos), SensorModel(spec, source.dt)
+            )
+        self._cars: dict[int, _Stream] = {}
+        if self.config.publish_cars:
+            for k in source.car_indices:
+                spec = self.config.sensors.get(f"car{k}") or ideal(messages.car_frame(k))
+                topic = messages.car_topic(k)
+                self._cars[k] = _Stream(
+                    topic, self.node.create_publisher(Imu, topic, qos), SensorModel(spec, source.dt)
+                )
+        self._diag = None
+        if self.config.publish_diagnostics:
+            self._diag = self.node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, qos)
+
+    @property
+    def publishers(self) -> dict[str, Publisher]:
+        """Every publisher by topic."""
+        pubs = {CLOCK_TOPIC: self._clock}
+        pubs.update({s.topic: s.publisher for s in self._points.values()})
+        pubs.update({s.topic: s.publisher for s in self._cars.values()})
+        if self._diag is not None:
+            pubs[DIAGNOSTICS_TOPIC] = self._diag
+        return pubs
+
+    def wait_for_subscribers(self) -> None:
+        """Block until every awaited topic has the configured number of matched subscriptions.
+
+        Raises:
+            RosGraphError: timeout, naming the topics still unmatched.
+        """
+        need = self.config.wait_subscribers
+        if need == 0:
+            return
+        pubs = self.publishers
+        wanted = list(pubs) if self.config.wait_topics is None else list(self.config.wait_topics)
+        unknown = [t for t in wanted if t not in pubs]
+        if unknown:
+            raise RosGraphError(f"wait_topics {unknown} are not published by this run")
+        deadline = time.monotonic() + self.config.match_timeout_s
+        while True:
+            missing = [t for t in wanted if pubs[t].get_subscription_count() < need]
+            if not missing:
+                logger.info("all %d topics matched", len(wanted))
+                return
+            if time.monotonic() > deadline:
+                msg = (f"no {need} matched subscription(s) after {self.config.match_timeout_s} s "
+                       f"on {missing}")
+                raise RosGraphError(msg)
+            time.sleep(0.01)
+
+    def _publish_imu(self, stream: _Stream, t: float, acc: tuple[float, float, float],
+                     counts: dict[str, int]) -> None:
+        for tk, measured in stream.model.push(t, acc):
+            stream.publisher.publish(
+                messages.imu(messages.to_ns(tk), stream.frame_id, measured, stream.variance)
+            )
+            counts[stream.topic] += 1
+
+    def run(self) -> SimulationSummary:
+        """Wait for subscribers, publish every sample of the source, wait for acknowledgements."""
+        self.wait_for_subscribers()
+        summary = SimulationSummary(published=dict.fromkeys(self.publishers, 0))
+        counts = summary.published
+        rtf = self.config.real_time_factor
+        wall0 = time.monotonic()
+        last_t = None
+        for sample in self.source:
+            if last_t is not None and not sample.t > last_t:
+                msg = f"source time went from {last_t!r} to {sample.t!r} s: must increase"
+                raise RosGraphError(msg)
+            last_t = sample.t
+            if rtf is not None:
+                delay = wall0 + sample.t / rtf - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+            t_ns = messages.to_ns(sample.t)
+            self._clock.publish(messages.clock(t_ns))
+            counts[CLOCK_TOPIC] += 1
+            for name, stream in self._points.items():
+                try:
+                    acc = sample.points[name]
+                except KeyError:
+                    msg = f"sample at t = {sample.t} s lacks observation point {name!r}"
+                    raise RosGraphError(msg) from None
+                self._publish_imu(stream, sample.t, acc, counts)
+            if sample.car_bodies is not None:
+                for k, stream in self._cars.items():
+                    self._publish_imu(stream, sample.t, sample.car_bodies[k], counts)
+            if self._diag is not None and sample.diagnostics is not None:
+                self._diag.publish(messages.diagnostics(t_ns, sample.diagnostics))
+                counts[DIAGNOSTICS_TOPIC] += 1
+            summary.steps += 1
+            summary.sim_time_s = sample.t
+        self.wait_for_acknowledgements()
+        summary.wall_time_s = time.monotonic() - wall0
+        logger.info("published %d messages in %d steps (%.2f s wall)",
+                    summary.total_messages, summary.steps, summary.wall_time_s)
+        return summary
+
+    def wait_for_acknowledgements(self) -> None:
+        """Block until every subscriber acknowledged every message (RELIABLE delivery).
+
+        Raises:
+            RosGraphError: naming the topics not acknowledged within ack_timeout_s.
+        """
+        timeout = Duration(nanoseconds=int(self.config.ack_timeout_s * 1e9))
+        late = [t for t, p in self.publishers.items() if not p.wait_for_all_acked(timeout)]
+        if late:
+            raise RosGraphError(f"messages not acknowledged within "
+                                f"{self.config.ack_timeout_s} s on {late}")
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def run_simulation(
+    source: SampleSource, config: SimulationConfig | None = None, *, domain_id: int | None = None
+) -> SimulationSummary:
+    """Run ``source`` through a :class:`SimulationNode` in a private rclpy context.
+
+    The context is created and shut down here (no global rclpy state is touched); the
+    discovery range comes from the environment (ROS_AUTOMATIC_DISCOVERY_RANGE).
+    """
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        node = SimulationNode(context, source, config)
+        try:
+            return node.run()
+        finally:
+            node.destroy()
+    finally:
+        context.try_shutdown()
