@@ -95,7 +95,7 @@ class FullOrderStepper:
         c = self._cache
         if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
             return c[2]
-        where = self._rails.locate(x, rail)
+        where = self._rails.locate_checked(x, rail)
         self._cache = (x.copy(), rail.copy(), where)
         return where
 

@@ -129,13 +129,8 @@ class DiagonalHHT:
 
     def step(self, state: NDArray[np.float64], p_n: NDArray, p_np1: NDArray) -> NDArray:
         """Advance ``state`` (3, n_osc) rows q, v, a from t_n to t_{n+1}; returns a new array."""
-        t = self._t
-        q, v, a = state
-        out = np.empty_like(state)
-        for i in range(3):
-            ti = t[i]
-            out[i] = ti[0] * q + ti[1] * v + ti[2] * a + ti[3] * p_n + ti[4] * p_np1
-        return out
+        z = np.concatenate([state, p_n[None, :], p_np1[None, :]])
+        return np.einsum("ijm,jm->im", self._t, z)
 
 
 def _newmark_hht(

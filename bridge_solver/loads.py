@@ -20,6 +20,7 @@ a table of mode shapes at the rail slots.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -47,9 +48,9 @@ def hermite_weights(xi: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 class ContactInterpolation(NamedTuple):
-    """Where a set of contacts sits: element first node ``node`` (global rail-node index, 0 when
-    outside), ``weights`` (n, 4) on the slots 2 node .. 2 node + 3 (zero rows outside), and
-    ``inside`` (n,) bool."""
+    """Where a set of contacts sits: element first node ``node`` (global rail-node index; for a
+    contact outside its rail a node that starts no element, or -1), ``weights`` (n, 4) on the
+    slots 2 node .. 2 node + 3 (zero rows outside), and ``inside`` (n,) bool."""
 
     node: NDArray[np.int64]
     weights: NDArray[np.float64]
@@ -101,25 +102,51 @@ class RailInterpolator:
         """(2 n_nodes,) 1 for w, slope_sign for slopes, 0 for fixed DOFs."""
         self.rail_first = np.array(first, dtype=np.int64)
         self.rail_last = np.array(last, dtype=np.int64)
+        n_nodes = self.node_x.size
+        # One sorted key over all rails: key = clip(x - xmin, -1, extent + 1) + rail * shift.
+        # A contact before its rail lands on the previous rail's last node (or on the sentinel
+        # index -1), one after it on its rail's last node: both start no element, and their
+        # rows of the element tables below are zero, so no masks are needed per step.
+        self._xmin = float(self.node_x.min())
+        extent = float(self.node_x.max()) - self._xmin
+        self._key_hi = extent + 1.0
+        self._shift = extent + 3.0
+        rail_of_node = np.repeat(np.arange(self.n_rails), self.rail_last - self.rail_first + 1)
+        keys = (self.node_x - self._xmin) + rail_of_node * self._shift
+        # searched keys: a rail's last node one ulp up, so x exactly there is in the last element
+        self._keys = keys.copy()
+        self._keys[self.rail_last] = np.nextafter(keys[self.rail_last], np.inf)
+        # Element tables indexed by the first node i, one extra zero row for index -1.
+        is_elem = np.ones(n_nodes + 1, dtype=bool)
+        is_elem[self.rail_last] = False
+        is_elem[-1] = False
+        self._is_elem = is_elem
+        h = np.ones(n_nodes + 1)
+        h[:-2] = np.diff(self.node_x)
+        h[~is_elem] = 1.0
+        self._inv_h = 1.0 / h
+        self._key0 = np.append(keys, 0.0)
+        blocks = 2 * np.arange(n_nodes)[:, None] + np.arange(4)
+        blocks = np.minimum(blocks, self.slot_dof.size - 1)
+        elem_scale = np.zeros((n_nodes + 1, 4))
+        factor = np.stack([np.ones(n_nodes), h[:-1], np.ones(n_nodes), h[:-1]], axis=1)
+        elem_scale[:-1] = self.slot_scale[blocks] * factor
+        elem_scale[~is_elem] = 0.0
+        # weights = [1, xi, xi^2, xi^3] @ coef[i]: Hermite monomial coefficients (rows: powers,
+        # columns: H1..H4) times each element's slot scales.
+        hermite = np.array(
+            [
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [-3.0, -2.0, 3.0, -1.0],
+                [2.0, 1.0, -2.0, 1.0],
+            ]
+        )
+        self._coef = np.ascontiguousarray(hermite[None, :, :] * elem_scale[:, None, :])
+        self._elem_dofs = np.zeros((n_nodes + 1, 4), dtype=np.int64)
+        self._elem_dofs[:-1] = self.slot_dof[blocks]
         self.rail_x0 = self.node_x[self.rail_first]
         self.rail_x1 = self.node_x[self.rail_last]
-        # One sorted key over all rails: key = (x - xmin) + rail * shift.
-        self._xmin = float(self.node_x.min())
-        self._shift = float(self.node_x.max() - self._xmin) + 1.0
-        rail_of_node = np.repeat(np.arange(self.n_rails), self.rail_last - self.rail_first + 1)
-        self._keys = (self.node_x - self._xmin) + rail_of_node * self._shift
-        # Per element (first node i; the last node of a rail starts no element): 1/h and the
-        # slot scales with h folded into the slope terms.
-        h = np.ones_like(self.node_x)
-        h[:-1] = np.diff(self.node_x)
-        h[self.rail_last] = 1.0
-        self._inv_h = 1.0 / h
-        blocks = 2 * np.arange(self.node_x.size)[:, None] + np.arange(4)
-        blocks = np.minimum(blocks, self.slot_dof.size - 1)
-        factor = np.stack([np.ones_like(h), h, np.ones_like(h), h], axis=1)
-        self._elem_scale = self.slot_scale[blocks] * factor
-        self._elem_scale[self.rail_last] = 0.0
-        self._elem_dofs = self.slot_dof[blocks]
 
     @property
     def n_slots(self) -> int:
@@ -138,10 +165,12 @@ class RailInterpolator:
         if force is not None and np.shape(force) != x.shape:
             msg = f"contacts: force {np.shape(force)} must have the shape of x {x.shape}"
             raise LoadError(msg)
-        if x.size and (rail.min() < 0 or rail.max() >= self.n_rails):
+        if x.size and not (0 <= rail.min() and rail.max() < self.n_rails):
             msg = f"contacts: rail index in [{rail.min()}, {rail.max()}], model has {self.n_rails}"
             raise LoadError(msg)
-        if not np.isfinite(x).all() or (force is not None and not np.isfinite(force).all()):
+        # a sum is finite iff every term is (short of overflow near 1e308): one scalar test
+        total = float(x.sum()) + (0.0 if force is None else float(np.sum(force)))
+        if not math.isfinite(total):
             msg = "contacts: positions x and forces must be finite"
             raise LoadError(msg)
         return x, rail.astype(np.int64, copy=False)
@@ -149,17 +178,22 @@ class RailInterpolator:
     def locate(self, x: NDArray, rail: NDArray) -> ContactInterpolation:
         """Element and Hermite weights of contacts at ``x`` on rails ``rail`` (validated)."""
         x, rail = self.check(x, rail)
-        key = (x - self._xmin) + rail * self._shift
+        return self.locate_checked(x, rail)
+
+    def locate_checked(self, x: NDArray, rail: NDArray) -> ContactInterpolation:
+        """:meth:`locate` for arrays that already passed :meth:`check` (the per-step path)."""
+        key = np.maximum(x - self._xmin, -1.0)
+        np.minimum(key, self._key_hi, out=key)
+        key += rail * self._shift
         i = np.searchsorted(self._keys, key, side="right") - 1
-        np.clip(i, self.rail_first[rail], self.rail_last[rail] - 1, out=i)
-        inside = (x >= self.rail_x0[rail]) & (x <= self.rail_x1[rail])
-        xi = (x - self.node_x[i]) * self._inv_h[i]
-        weights = hermite_weights(xi)
-        weights *= self._elem_scale[i]
-        if not inside.all():
-            weights[~inside] = 0.0
-            i = np.where(inside, i, 0)
-        return ContactInterpolation(i, weights, inside)
+        xi = (key - self._key0[i]) * self._inv_h[i]
+        powers = np.empty((xi.size, 4))
+        powers[:, 0] = 1.0
+        powers[:, 1] = xi
+        np.multiply(xi, xi, out=powers[:, 2])
+        np.multiply(powers[:, 2], xi, out=powers[:, 3])
+        weights = np.einsum("ck,ckj->cj", powers, self._coef[i])
+        return ContactInterpolation(i, weights, self._is_elem[i])
 
     def dofs(self, where: ContactInterpolation) -> NDArray[np.int64]:
         """(n, 4) model DOFs of the weights (0 where the weight is zero for a fixed DOF)."""

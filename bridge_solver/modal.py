@@ -175,8 +175,10 @@ class ModalStepper:
         self.time = float(time)
         self._rails = RailInterpolator(model.rails, model.n_dof)
         # Mode-shape rows at the rail slots, grouped per element: block i = slots 2i .. 2i+3.
-        rows = basis.phi[self._rails.slot_dof]
-        first = 2 * np.arange(self._rails.node_x.size - 1)
+        # Contacts outside a rail point at a node that starts no element (zero weights) or at
+        # -1: pad so that every such block exists.
+        rows = np.vstack([basis.phi[self._rails.slot_dof], np.zeros((4, m))])
+        first = 2 * np.arange(self._rails.node_x.size + 1)
         self._blocks = np.ascontiguousarray(
             np.stack([rows[first + k] for k in range(4)], axis=1)
         )
@@ -204,7 +206,7 @@ class ModalStepper:
         if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
             where = c[2]
         else:
-            where = self._rails.locate(x, rail)
+            where = self._rails.locate_checked(x, rail)
             self._where = (x.copy(), rail.copy(), where)
         node = where.node
         if self._rows_node is None or self._rows_node.shape != node.shape:
@@ -237,7 +239,7 @@ class ModalStepper:
         x, rail = self._rails.check(x, rail)
         where, rows = self._contacts(x, rail)
         n, m = where.node.size, self.n_modes
-        y = (rows.reshape(-1, m) @ self._state.T).reshape(n, 4, 3)
+        y = (rows.reshape(-1, m) @ np.ascontiguousarray(self._state.T)).reshape(n, 4, 3)
         vals = np.einsum("ckj,ck->cj", y, where.weights)
         return vals[:, 0], vals[:, 1], vals[:, 2]
 
