@@ -95,7 +95,7 @@ class ViaductDesign:
     slab_thickness: float = 0.35
     beam_depth: float = 1.5
     girder_width: float = 0.9
-    cross_beam_width: float = 0.9
+    cross_beam_width: float = 0.93
     end_beam_width: float = 0.6
     end_beam_depth: float = 1.0
     E: float = 26.5e9

@@ -34,6 +34,7 @@ from bridge_solver.models.viaduct_design import (
     observation_xyz,
     rail_lines_y,
 )
+from bridge_solver.models.viaduct_frame import total_mass
 from bridge_solver.models.viaduct_mesh import BlockMesh, block_mesh
 
 log = logging.getLogger(__name__)
@@ -226,7 +227,12 @@ def _bridge_model(
         node_xyz=system.node_xyz,
         node_dofs=system.node_dofs,
         gravity_load=system.gravity_load(G_ACCEL),
-        meta={"design": design, "blocks": blocks, "model": "solid"},
+        meta={
+            "design": design,
+            "blocks": blocks,
+            "model": "solid",
+            "total_mass": total_mass(system),
+        },
     )
 
 
