@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bridge_solver.model import BridgeModel
 from cosim import __version__
 from cosim.bridge_factory import build_bridge, build_stepper
 from cosim.coupling.accel import ACCELERATIONS
@@ -88,9 +89,13 @@ def run_scenario(
         law = build_contact_law(scenario, wheels.static_loads)
         motion = build_motion(scenario)
         interface = ContactInterface(
-            wheels, law, build_irregularity(scenario), lambda t: float(motion.position(t))
+            wheels,
+            law,
+            build_irregularity(scenario),
+            lambda t: float(motion.position(t)),
+            rail_extent(model),
         )
-        _require_start_off_the_bridge(interface, model)
+        _require_start_off_the_bridge(interface)
         t_end = (
             motion_end_time(
                 motion, float(wheels.offsets.max()), model.length, integ.free_vibration_time
@@ -180,12 +185,14 @@ def _scheme(scenario: Scenario, vehicle, bridge, interface):
     )
 
 
-def _require_start_off_the_bridge(interface: ContactInterface, model) -> None:
+def rail_extent(model: BridgeModel) -> tuple[float, float]:
+    """The stretch of track (m) on which the bridge model has rails."""
+    return min(float(r.x[0]) for r in model.rails), max(float(r.x[-1]) for r in model.rails)
+
+
+def _require_start_off_the_bridge(interface: ContactInterface) -> None:
     """Starting on the bridge needs its static state under the train (not implemented yet)."""
-    x = interface.positions(0.0)
-    lo = min(float(r.x[0]) for r in model.rails)
-    hi = max(float(r.x[-1]) for r in model.rails)
-    if np.any((x >= lo) & (x <= hi)):
+    if interface.on_bridge(interface.positions(0.0)).size:
         raise NotImplementedYetError(
             "motion.start_position (a train starting on the bridge or its transitions)",
             float(interface.front_position(0.0)),

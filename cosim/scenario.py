@@ -257,6 +257,9 @@ class Track(_Model):
     """Support stiffness of that rail per unit length, N/m per m of rail."""
     rail: RailSection = RailSection()
     irregularity: Irregularity = NoIrregularity(kind="none")
+    irregularity_fade_in: NonNegativeFloat = 20.0
+    """A random or measured profile is zero up to the train front's start position and fades
+    in (cosine ramp) over this length, m, so that the train starts at rest on a smooth rail."""
 
 
 # --------------------------------------------------------------------------- vehicle

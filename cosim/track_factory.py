@@ -14,7 +14,8 @@ from cosim.scenario import (
 )
 from cosim.track.irregularity import (
     CosineWave,
-    GriddedProfile,
+    FadeIn,
+    Irregularity,
     NoIrregularity,
     bump,
     random_profile,
@@ -32,19 +33,23 @@ def track_extent(scenario: Scenario) -> tuple[float, float]:
     return -t.approach_length, scenario.bridge.length + t.exit_length
 
 
-def build_irregularity(scenario: Scenario) -> NoIrregularity | CosineWave | GriddedProfile:
+def build_irregularity(scenario: Scenario) -> Irregularity:
     """The rail-top profile ``r(x, rail)`` of both rails (m, z up)."""
     irr = scenario.track.irregularity
     x0, x1 = track_extent(scenario)
+    fade = (scenario.motion.start_position, scenario.track.irregularity_fade_in)
     if isinstance(irr, PsdIrregularity):
         length = x1 - x0
-        return random_profile(
-            psd_by_name(irr.spectrum),
-            x_start=x0,
-            x_end=x1,
-            lambda_min=irr.wavelength_min,
-            lambda_max=min(irr.wavelength_max, length),
-            seed=irr.seed,
+        return FadeIn(
+            random_profile(
+                psd_by_name(irr.spectrum),
+                x_start=x0,
+                x_end=x1,
+                lambda_min=irr.wavelength_min,
+                lambda_max=min(irr.wavelength_max, length),
+                seed=irr.seed,
+            ),
+            *fade,
         )
     if isinstance(irr, BumpIrregularity):
         return bump(irr.length, irr.height, irr.position - irr.length / 2, _RAILS[irr.rails])
@@ -60,7 +65,7 @@ def build_irregularity(scenario: Scenario) -> NoIrregularity | CosineWave | Grid
             _RAILS[irr.rails],
         )
     if isinstance(irr, CsvIrregularity):
-        return read_profile_csv(irr.path)
+        return FadeIn(read_profile_csv(irr.path), *fade)
     return NoIrregularity()
 
 

@@ -19,10 +19,20 @@ class FmuBuildFailed(CosimError):
     "build-fmu",
     epilog="\b\nExamples:\n  cosim build-fmu\n  cosim build-fmu --cars 1 --out train1.fmu",
 )
-@click.option("--cars", "n_cars", type=click.IntRange(1, 32), default=16, show_default=True,
-              help="Number of cars (structural: one binary per N).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Where to write the FMU (default: the cache file, ~/.cache/cosim/fmu).")
+@click.option(
+    "--cars",
+    "n_cars",
+    type=click.IntRange(1, 32),
+    default=16,
+    show_default=True,
+    help="Number of cars (structural: one binary per N).",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Where to write the FMU (default: the cache file, ~/.cache/cosim/fmu).",
+)
 def build_fmu_cmd(n_cars: int, out: Path | None) -> None:
     """Compile the built-in Shinkansen train as an FMI 2.0 Co-Simulation FMU."""
     from train_fmu.build import build_fmu

@@ -18,7 +18,11 @@ from cosim.coupling.sides import Wheels
 
 
 class ContactInterface:
-    """Geometry and constitutive law of every wheel-rail contact of the train."""
+    """Geometry and constitutive law of every wheel-rail contact of the train.
+
+    ``bridge_extent``: the stretch of track (m) where the bridge solver models the rails
+    (bridge plus transitions); the track is rigid ground elsewhere.
+    """
 
     def __init__(
         self,
@@ -26,12 +30,19 @@ class ContactInterface:
         law: ContactLaw,
         irregularity: Callable[[NDArray, NDArray], NDArray],
         front_position: Callable[[float], float],
+        bridge_extent: tuple[float, float],
     ) -> None:
         self.wheels = wheels
         self.law = law
         self.irregularity = irregularity
         self.front_position = front_position
         self.delta0 = np.asarray(law.static_compression(wheels.static_loads), dtype=float)
+        self.bridge_extent = bridge_extent
+
+    def on_bridge(self, x: NDArray) -> NDArray:
+        """Indices of the wheels on the bridge solver's rails (elsewhere: rigid ground)."""
+        lo, hi = self.bridge_extent
+        return np.flatnonzero((x >= lo) & (x <= hi))
 
     def positions(self, time: float) -> NDArray:
         """Wheel positions along the track at ``time``, m from the bridge start."""

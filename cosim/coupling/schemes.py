@@ -42,7 +42,11 @@ class StepResult:
 
 
 class _Scheme:
-    """Shared plumbing: one evaluation of both sides for given input forces."""
+    """Shared plumbing: one evaluation of both sides for given input forces.
+
+    Only the wheels on the bridge solver's rails (``interface.on_bridge``) are passed to the
+    bridge; the others run on rigid ground, where the rail does not move.
+    """
 
     def __init__(
         self, vehicle: ForceDrivenVehicle, bridge: BridgeStepper, interface: ContactInterface
@@ -51,20 +55,34 @@ class _Scheme:
         self.bridge = bridge
         self.interface = interface
         self.rails = interface.wheels.rails
+        self._w_rail = np.zeros(interface.wheels.n)
 
-    def _evaluate(self, time: float, dt: float, x: NDArray, r: NDArray, forces: NDArray):
+    def _bridge_step(self, x: NDArray, active: NDArray, forces: NDArray) -> NDArray:
+        """Step the bridge with the active contacts; rail displacement under every wheel."""
+        self.bridge.step(x[active], self.rails[active], -forces[active])
+        w_rail = self._w_rail.copy()
+        if active.size:
+            w_rail[active] = self.bridge.rail_response(x[active], self.rails[active])[0]
+        return w_rail
+
+    def _evaluate(
+        self, time: float, dt: float, x: NDArray, active: NDArray, r: NDArray, forces: NDArray
+    ):
         """Step both sides with ``forces``; return penetration, wheel and rail motion."""
         self.vehicle.step(time, dt, forces)
-        self.bridge.step(x, self.rails, -forces)
+        w_rail = self._bridge_step(x, active, forces)
         z, vz = self.vehicle.wheel_motion()
-        w_rail = self.bridge.rail_response(x, self.rails)[0]
         delta = self.interface.penetration(z, w_rail, r)
+        self._check_finite(delta, time + dt)
+        return delta, z, vz, w_rail
+
+    @staticmethod
+    def _check_finite(delta: NDArray, time: float) -> None:
         if not np.all(np.isfinite(delta)):
             bad = int(np.flatnonzero(~np.isfinite(delta))[0])
             raise CouplingError(
-                f"non-finite wheel or rail displacement at t = {time + dt:.6f} s, wheel {bad + 1}"
+                f"non-finite wheel or rail displacement at t = {time:.6f} s, wheel {bad + 1}"
             )
-        return delta, z, vz, w_rail
 
 
 class ImplicitScheme(_Scheme):
@@ -97,30 +115,35 @@ class ImplicitScheme(_Scheme):
     def advance(
         self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
     ) -> StepResult:
+        active = self.interface.on_bridge(x)
         vehicle_state = self.vehicle.save_state()
         bridge_state = self.bridge.save_state()
         flexibility = None
         if self._newton:
-            flexibility = self.bridge.contact_flexibility(x, self.rails) + self.vehicle.compliance(
-                dt
-            )
+            flexibility = self.vehicle.compliance(dt).copy()
+            if active.size:
+                g = self.bridge.contact_flexibility(x[active], self.rails[active])
+                flexibility[np.ix_(active, active)] += g
         forces = guess
-        last_delta = None
+        predicted = None
         for iteration in range(1, self.max_iterations + 1):
             if iteration > 1:
                 self.vehicle.restore_state(vehicle_state)
                 self.bridge.restore_state(bridge_state)
-            delta, z, vz, w_rail = self._evaluate(time, dt, x, r, forces)
+            delta, z, vz, w_rail = self._evaluate(time, dt, x, active, r, forces)
             h, tangent = self.interface.law.force(delta)
             force_ok = self.force_measure.measure(forces, h)
-            disp_ok = last_delta is None or self.displacement_measure.measure(last_delta, delta)
+            disp_ok = predicted is None or self.displacement_measure.measure(predicted, delta)
             if force_ok and disp_ok:
                 self.acceleration.window_done()
                 return StepResult(forces, delta, z, vz, w_rail, iteration, self.force_measure.norm)
-            last_delta = delta
             if self._newton:
                 self.acceleration.context = NewtonContext(flexibility, tangent)
-            forces = self.acceleration.update(forces, h)
+            new_forces = self.acceleration.update(forces, h)
+            # Penetration expected for the new forces: from the sides' flexibility where it is
+            # known (Newton), else the last one; the next evaluation is measured against it.
+            predicted = delta - flexibility @ (new_forces - forces) if self._newton else delta
+            forces = new_forces
         raise ConvergenceError(
             step,
             time + dt,
@@ -138,7 +161,8 @@ class JacobiScheme(_Scheme):
     def advance(
         self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
     ) -> StepResult:
-        delta, z, vz, w_rail = self._evaluate(time, dt, x, r, guess)
+        active = self.interface.on_bridge(x)
+        delta, z, vz, w_rail = self._evaluate(time, dt, x, active, r, guess)
         h, _ = self.interface.law.force(delta)
         return StepResult(h, delta, z, vz, w_rail, 1, float(np.max(np.abs(h - guess), initial=0)))
 
@@ -151,16 +175,14 @@ class GaussSeidelScheme(_Scheme):
     def advance(
         self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
     ) -> StepResult:
-        self.bridge.step(x, self.rails, -guess)
-        w_rail = self.bridge.rail_response(x, self.rails)[0]
+        w_rail = self._bridge_step(x, self.interface.on_bridge(x), guess)
         z0, v0 = self.vehicle.wheel_motion()
         delta_pred = self.interface.penetration(z0 + dt * v0, w_rail, r)
         forces, _ = self.interface.law.force(delta_pred)
         self.vehicle.step(time, dt, forces)
         z, vz = self.vehicle.wheel_motion()
         delta = self.interface.penetration(z, w_rail, r)
-        if not np.all(np.isfinite(delta)):
-            raise CouplingError(f"non-finite wheel displacement at t = {time + dt:.6f} s")
+        self._check_finite(delta, time + dt)
         return StepResult(
             forces, delta, z, vz, w_rail, 1, float(np.max(np.abs(forces - guess), initial=0))
         )

@@ -25,8 +25,9 @@ class FmuCallError(FmuError):
     explanation, e.g. ``fmi2SetReal: m_body = -1, must be > 0``.
     """
 
-    def __init__(self, function: str, status: int, instance: str,
-                 messages: Sequence[str] = ()) -> None:
+    def __init__(
+        self, function: str, status: int, instance: str, messages: Sequence[str] = ()
+    ) -> None:
         self.function = function
         self.status = status
         self.instance = instance

@@ -68,8 +68,14 @@ class VehicleSlave:
         FmuCallError: an FMI call failed (the FMU's message is included).
     """
 
-    def __init__(self, fmu_path: Path | str, parameters: Mapping[str, float] | None = None, *,
-                 instance_name: str = "vehicle", start_time: float = 0.0) -> None:
+    def __init__(
+        self,
+        fmu_path: Path | str,
+        parameters: Mapping[str, float] | None = None,
+        *,
+        instance_name: str = "vehicle",
+        start_time: float = 0.0,
+    ) -> None:
         self.path = Path(fmu_path)
         self.instance = instance_name
         self.messages: deque[str] = deque(maxlen=20)
@@ -92,11 +98,14 @@ class VehicleSlave:
         nw = self.n_wheels
         self._vr_f = (ctypes.c_uint * nw)(*_indexed(vr, "F", nw, "wheel"))
         self._vr_out = (ctypes.c_uint * (2 * nw))(
-            *_indexed(vr, "z", nw, "wheel"), *_indexed(vr, "vz", nw, "wheel"))
+            *_indexed(vr, "z", nw, "wheel"), *_indexed(vr, "vz", nw, "wheel")
+        )
         self._vr_geom = (ctypes.c_uint * (2 * nw))(
-            *_indexed(vr, "x", nw, "wheel"), *_indexed(vr, "y", nw, "wheel"))
+            *_indexed(vr, "x", nw, "wheel"), *_indexed(vr, "y", nw, "wheel")
+        )
         self._vr_car = (ctypes.c_uint * (3 * self.n_cars))(
-            *(vr[f"car[{k}].{key}"] for k in cars for key in ("az", "az_front", "az_rear")))
+            *(vr[f"car[{k}].{key}"] for k in cars for key in ("az", "az_front", "az_rear"))
+        )
         self._f = (ctypes.c_double * nw)()
         self._out = (ctypes.c_double * (2 * nw))()
         self._car = (ctypes.c_double * (3 * self.n_cars))()
@@ -107,9 +116,12 @@ class VehicleSlave:
         self._dd = (ctypes.c_double * (2 * nw))()
         self._unzip = extract(str(self.path))
         self._callbacks = self._make_callbacks()
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzip,
-                              modelIdentifier=self.md.coSimulation.modelIdentifier,
-                              instanceName=instance_name)
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzip,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
         self._c: Any = None
         try:
             self._fmu.instantiate(callbacks=self._callbacks)
@@ -121,16 +133,26 @@ class VehicleSlave:
         self._set_real = dll.fmi2SetReal
         self._get_real = dll.fmi2GetReal
         self._do_step = dll.fmi2DoStep
-        self._set_real.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
-                                   ctypes.POINTER(ctypes.c_double)]
+        self._set_real.argtypes = [
+            ctypes.c_void_p,
+            ctypes.POINTER(ctypes.c_uint),
+            ctypes.c_size_t,
+            ctypes.POINTER(ctypes.c_double),
+        ]
         self._get_real.argtypes = self._set_real.argtypes
         self._do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
         for f in (self._set_real, self._get_real, self._do_step):
             f.restype = ctypes.c_int
         self.time = start_time
         try:
-            self._call("fmi2SetupExperiment", 0, ctypes.c_double(0.0),
-                       ctypes.c_double(start_time), 0, ctypes.c_double(0.0))
+            self._call(
+                "fmi2SetupExperiment",
+                0,
+                ctypes.c_double(0.0),
+                ctypes.c_double(start_time),
+                0,
+                ctypes.c_double(0.0),
+            )
             self.set_parameters(parameters or {})
             self._call("fmi2EnterInitializationMode")
             self._call("fmi2ExitInitializationMode")
@@ -141,8 +163,13 @@ class VehicleSlave:
     # ------------------------------------------------------------------ plumbing
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(env: Any, instance: bytes | None, status: int, category: bytes | None,
-                   message: bytes | None) -> None:
+        def logger(
+            env: Any,
+            instance: bytes | None,
+            status: int,
+            category: bytes | None,
+            message: bytes | None,
+        ) -> None:
             text = (message or b"").decode("utf-8", "replace")
             self.messages.append(text)
             log.log(_LEVELS.get(status, logging.ERROR), "%s: %s", self.instance, text)
@@ -210,8 +237,9 @@ class VehicleSlave:
         """Wheel loads at rest (N): ``wheel[i].F_static`` if offered, else the F start values."""
         if all(f"wheel[{i}].F_static" in self._vars for i in range(1, self.n_wheels + 1)):
             return self.get_real([f"wheel[{i}].F_static" for i in range(1, self.n_wheels + 1)])
-        return np.array([float(self._vars[f"wheel[{i}].F"].start)
-                         for i in range(1, self.n_wheels + 1)])
+        return np.array(
+            [float(self._vars[f"wheel[{i}].F"].start) for i in range(1, self.n_wheels + 1)]
+        )
 
     # ------------------------------------------------------------------ hot loop
 
@@ -296,8 +324,10 @@ class VehicleSlave:
             seed[:] = 0.0
             seed[j] = 1.0
             self.messages.clear()
-            self._check(fn(self._c, self._vr_out, 2 * nw, self._vr_f, nw, self._seed, self._dd),
-                        "fmi2GetDirectionalDerivative")
+            self._check(
+                fn(self._c, self._vr_out, 2 * nw, self._vr_f, nw, self._seed, self._dd),
+                "fmi2GetDirectionalDerivative",
+            )
             dz[:, j] = res[:nw]
             dvz[:, j] = res[nw:]
         return dz, dvz
@@ -331,6 +361,10 @@ class VehicleSlave:
     def __enter__(self) -> VehicleSlave:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         self.close()

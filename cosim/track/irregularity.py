@@ -276,3 +276,34 @@ def random_profile(
         "n_harmonics": int(k.size),
     }
     return GriddedProfile(grid, values, outside, meta)
+
+
+@dataclass(frozen=True, eq=False)
+class FadeIn:
+    """``profile`` faded in by a cosine ramp from zero at ``start`` to full at ``start + length``.
+
+    The train starts at rest in static equilibrium on a smooth rail; a random or measured
+    profile that is already non-zero under its wheels at t = 0 would drop them onto the rail
+    with a start-up transient. Fading the profile in ahead of the train front avoids it: every
+    wheel meets the profile gradually.
+    """
+
+    profile: Irregularity
+    start: float
+    length: float
+
+    def __post_init__(self) -> None:
+        _finite("fade-in start", self.start)
+        _finite("fade-in length", self.length)
+        if self.length < 0:
+            raise IrregularityError(f"fade-in length = {self.length!r}: must be >= 0")
+
+    def __call__(self, x: ArrayLike, rail: ArrayLike) -> NDArray[np.float64]:
+        """The profile times the ramp (0 before ``start``, 1 after ``start + length``)."""
+        xa, ra = _args(x, rail)
+        if self.length == 0:
+            ramp = (xa >= self.start).astype(float)
+        else:
+            s = np.clip((xa - self.start) / self.length, 0.0, 1.0)
+            ramp = 0.5 * (1.0 - np.cos(np.pi * s))
+        return ramp * self.profile(xa, ra)

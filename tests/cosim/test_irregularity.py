@@ -255,3 +255,15 @@ def test_csv_nan_and_text(tmp_path: Path) -> None:
 def test_csv_missing_file(tmp_path: Path) -> None:
     with pytest.raises(IrregularityError, match=r"nope.csv: cannot read"):
         read_profile_csv(tmp_path / "nope.csv")
+
+
+def test_fade_in_ramps_a_profile_from_zero_to_full() -> None:
+    from cosim.track.irregularity import CosineWave, FadeIn
+
+    wave = CosineWave(2.0, 1e-3, 0.0, 100.0)
+    faded = FadeIn(wave, start=10.0, length=20.0)
+    x = np.array([5.0, 10.0, 20.0, 30.0, 41.0])
+    rail = np.zeros(5, dtype=int)
+    # cosine ramp 0.5 (1 - cos(pi s)): 0 before and at the start, 1/2 halfway, 1 after the end
+    expected = np.array([0.0, 0.0, 0.5, 1.0, 1.0]) * wave(x, rail)
+    np.testing.assert_allclose(faded(x, rail), expected, atol=1e-18)
