@@ -111,6 +111,8 @@ def _section(parts: list[_Part], z_ref: float, mass_area: NDArray, design: Viadu
     area whose mass the member carries (rho_eff = rho * mass_area / A)."""
     a = sum(p.b * p.h for p in parts)
     iy = sum(p.b * p.h**3 / 12 + p.b * p.h * (p.z - z_ref) ** 2 for p in parts)
+    # plate action of the slab strip (first part): D = E t^3 / (12 (1 - nu^2)) per width
+    iy = iy + parts[0].b * parts[0].h ** 3 / 12 * (1 / (1 - design.nu**2) - 1)
     g = design.E / (2 * (1 + design.nu))
     return FrameSection(
         E=design.E, G=g, A=a, Iy=iy, Iz=Iz, J=J, rho=design.rho * mass_area / a,
@@ -172,7 +174,13 @@ def _add_block(builder: ModelBuilder, design: ViaductDesign, x0: float, element_
     iz = t * bw**3 / 12 + np.where(is_girder, web_h * d.girder_width**3 / 12, zero)
     asz = 5 / 6 * (bw * t) + np.where(is_girder, d.girder_width * web_h, zero)
     asz += np.where(is_edge, 5 / 6 * d.parapet_thickness * d.parapet_height, zero)
-    sec = _section(parts, z_d, area, d, j, iz, asz)
+    # Composite bending about the deck's neutral axis only for the girder and the slab lines
+    # on its web faces; the slab strips further out (centre, rails, overhang with parapet) bend
+    # about their own centroid (shear lag: the slab far from the webs does not follow plane
+    # sections of the whole deck; cf. the effective flange width of T-beams).
+    composite = np.abs(np.abs(ys) - d.column_line_y) <= d.girder_width / 2 + _TOL
+    z_own = sum(p.b * p.h * p.z for p in parts) / area
+    sec = _section(parts, np.where(composite, z_d, z_own), area, d, j, iz, asz)
     ni, nj = grid[:-1, :].ravel(), grid[1:, :].ravel()
     per = {k: np.tile(np.broadcast_to(np.asarray(v, float), (ny,)), nx - 1)
            for k, v in (("E", sec.E), ("G", sec.G), ("A", sec.A), ("Iy", sec.Iy),
@@ -217,7 +225,7 @@ def _add_block(builder: ModelBuilder, design: ViaductDesign, x0: float, element_
     t_asz = 5 / 6 * bx * t + wl * wd
     # Transverse members bend about their own centroid (no composite action across lines).
     z_own = (bx * t * z_slab + wl * wd * (top - t - wd / 2)) / t_area
-    iy = bx * t**3 / 12 + bx * t * (z_slab - z_own) ** 2
+    iy = bx * t**3 / 12 / (1 - d.nu**2) + bx * t * (z_slab - z_own) ** 2
     iy += wl * wd**3 / 12 + wl * wd * (top - t - wd / 2 - z_own) ** 2
     g = d.E / (2 * (1 + d.nu))
     # Inside a girder web the transverse member is the web region itself (dx wide, beam_depth
