@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
-from bridge_solver.model import BridgeModel
+import numpy as np
+
+from bridge_solver.model import BridgeModel, ObservationPoint
 from bridge_solver.models.rail import RailSpec
 from cosim.errors import NotImplementedYetError, ScenarioError
 from cosim.scenario import (
@@ -56,28 +59,59 @@ def build_bridge(scenario: Scenario, block: int | None = None) -> BridgeModel:
 def _build_viaduct(
     scenario: Scenario, b: ViaductBridge, named: dict[str, float], block: int | None
 ) -> BridgeModel:
-    try:
+    """The calibrated design of docs/viaduct-design.md with the scenario's overrides."""
+    from bridge_solver.models.viaduct_design import ViaductDesign
+    from bridge_solver.models.viaduct_frame import frame_single_block, frame_viaduct
+    from bridge_solver.models.viaduct_solid import solid_single_block, solid_viaduct
+
+    design = dataclasses.replace(
+        ViaductDesign(),
+        block_length=b.block_length,
+        joint_gap=b.joint_gap,
+        damping_ratio=b.damping_ratio,
+    )
+    if block is not None:
+        if not 1 <= block <= b.blocks:
+            raise ScenarioError(
+                "bridge", [("bridge.blocks", f"--block {block}: the viaduct has {b.blocks}")]
+            )
         if b.model == "frame":
-            from bridge_solver.models.viaduct_frame import viaduct_frame as builder
-        else:
-            from bridge_solver.models.viaduct_solid import viaduct_solid as builder
-    except ImportError:
-        raise NotImplementedYetError("bridge.model", b.model) from None
-    kwargs = {
-        "blocks": b.blocks if block is None else 1,
-        "damping_ratio": b.damping_ratio,
-        "rail": rail_spec(scenario),
-        "extra_observation_x": named,
-    }
-    if b.model == "solid":
-        kwargs["mesh_size"] = b.mesh_size
-    model = builder(**kwargs)
-    if abs(model.length - b.length) > 1e-9 and block is None:
-        raise ScenarioError(
-            "bridge",
-            [("bridge.block_length", f"the design gives {model.length} m, scenario {b.length} m")],
-        )
-    return model
+            return frame_single_block(design)
+        return solid_single_block(design, b.mesh_size)
+    if b.model == "frame":
+        model = frame_viaduct(design, b.blocks, rails=rail_spec(scenario))
+    else:
+        model = solid_viaduct(design, b.blocks, b.mesh_size, rails=rail_spec(scenario))
+    return with_observation_points(model, named, scenario)
+
+
+def with_observation_points(
+    model: BridgeModel, extra: dict[str, float], scenario: Scenario
+) -> BridgeModel:
+    """The model's own observation points the scenario names, plus points at given x.
+
+    A point given by x (and y) is the node with a free vertical DOF nearest to (x, y) in
+    plan, the highest one where several share that plan position (the deck surface).
+    """
+    own = {p.name: p for p in model.observation_points}
+    points = []
+    for i, spec in enumerate(scenario.observation):
+        if spec.x is None:
+            if spec.name not in own:
+                raise ScenarioError(
+                    "observation",
+                    [(f"observation[{i}].name", f"the bridge model defines only {list(own)}")],
+                )
+            points.append(own[spec.name])
+            continue
+        free = np.flatnonzero(model.node_dofs[:, 2] >= 0)
+        xyz = model.node_xyz[free]
+        d = np.hypot(xyz[:, 0] - spec.x, xyz[:, 1] - spec.y)
+        near = np.flatnonzero(d <= d.min() + 1e-9)
+        node = free[near[np.argmax(xyz[near, 2])]]
+        x, y, z = (float(v) for v in model.node_xyz[node])
+        points.append(ObservationPoint(spec.name, x, y, z, int(model.node_dofs[node, 2])))
+    return dataclasses.replace(model, observation_points=tuple(points))
 
 
 def build_stepper(scenario: Scenario, model: BridgeModel, integrator: Integrator):
