@@ -184,7 +184,7 @@ class Recorder:
         while not should_stop():
             self.executor.spin_once(timeout_sec=period_s)
 
-    def drain(self, *, quiet_s: float = 0.2, max_s: float = 10.0) -> None:
+    def drain(self, *, quiet_s: float = 0.2, max_s: float = 2.0) -> None:
         """Take what is already delivered: spin until nothing arrives for ``quiet_s``."""
         deadline = time.monotonic() + max_s
         last_count, quiet_since = self.received, time.monotonic()
