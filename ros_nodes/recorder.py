@@ -184,8 +184,10 @@ class Recorder:
         while not should_stop():
             self.executor.spin_once(timeout_sec=period_s)
 
-    def drain(self, *, quiet_s: float = 0.2, max_s: float = 2.0) -> None:
-        """Take what is already delivered: spin until nothing arrives for ``quiet_s``."""
+    def drain(self, *, quiet_s: float = 0.2, max_s: float = 60.0) -> None:
+        """Take what is already delivered (the reader may lag the writer by seconds at high
+        rates; acknowledged samples wait in its history): spin until nothing arrives for
+        ``quiet_s``, at most ``max_s``."""
         deadline = time.monotonic() + max_s
         last_count, quiet_since = self.received, time.monotonic()
         while time.monotonic() < deadline:
