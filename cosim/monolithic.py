@@ -40,6 +40,7 @@ from bridge_solver.loads import RailInterpolator
 from cosim.bridge_factory import build_bridge, build_stepper
 from cosim.coupling.interface import ContactInterface
 from cosim.errors import CosimError
+from cosim.runner import rail_extent
 from cosim.scenario import Scenario
 from cosim.track.motion import end_time as motion_end_time
 from cosim.track_factory import build_contact_law, build_irregularity, build_motion
@@ -136,7 +137,11 @@ def run_monolithic(scenario: Scenario, n_steps: int | None = None) -> dict[str, 
     law = build_contact_law(scenario, wheels.static_loads)
     motion = build_motion(scenario)
     interface = ContactInterface(
-        wheels, law, build_irregularity(scenario), lambda t: float(motion.position(t))
+        wheels,
+        law,
+        build_irregularity(scenario),
+        lambda t: float(motion.position(t)),
+        rail_extent(model),
     )
     if n_steps is None:
         t_end = (
