@@ -108,8 +108,8 @@ def _viaduct_case() -> dict:
     data = tomllib.loads((SCENARIOS / "shinkansen-viaduct.toml").read_text())
     data["vehicle"]["cars"] = 2
     data["bridge"]["modes"] = {"max_modes": 40}  # ~28 Hz; enough to exercise the coupling
-    data["motion"]["start_position"] = -25.0  # rails (with transitions) start at -20 m
-    data["integrator"]["end_time"] = 0.5
+    data["motion"]["start_position"] = -22.0  # rails (with transitions) start at -20 m
+    data["integrator"]["end_time"] = 0.35  # the first axle reaches the first block's deck
     data["output"] = {"mcap": False, "report": False}
     return data
 
@@ -196,7 +196,8 @@ def _independent_solution(data: dict, t_eval: np.ndarray) -> tuple[np.ndarray, n
 
     def shapes(x):
         on = (x >= 0.0) & (x <= L)
-        return np.where(on[:, None], math.sqrt(2 / (m * L)) * np.sin(np.outer(x, n) * math.pi / L), 0.0)
+        modes = math.sqrt(2 / (m * L)) * np.sin(np.outer(x, n) * math.pi / L)
+        return np.where(on[:, None], modes, 0.0)
 
     def forces(t, y):
         phi = shapes(x0 + speed * t - offsets)
@@ -223,42 +224,56 @@ def _independent_solution(data: dict, t_eval: np.ndarray) -> tuple[np.ndarray, n
 
 
 def test_one_car_over_simple_beam_matches_independent_ode(tmp_path):
-    """HHT-alpha is second order: the error falls ~4x per halving of dt.
+    """Deflection peak within 1 %, 40 Hz low-passed wheel forces within 2 % at dt = 0.25 ms.
 
-    The tolerance comes from the time discretisation: at dt = 0.25 ms the wheelset-on-contact
-    mode (sqrt(2 k / m_wheelset) ~ 168 Hz) has omega dt ~ 0.26 and an HHT period error of
-    (omega dt)^2 / 12 ~ 0.6 %, which bounds the force-history error at ~1-2 %; the deflection
-    peak (quasi-static, ~5 Hz) is far more accurate. Both errors must fall with dt.
+    Where the tolerances come from: the time discretisation. Entering and leaving the span
+    the wheel meets a slope kink of the deflected beam, which kicks the wheelset-on-contact
+    mode (sqrt(2 k / m_wheelset) ~ 168 Hz); the co-simulation places that kick only to within
+    one step, so the raw force history converges slowly (measured: 155 %, 65 %, 25 % max
+    error at dt = 1, 0.5, 0.25 ms). Below the wheel mode (the 40 Hz low-pass of the reference
+    report) HHT-alpha's second order shows: 15 % at 0.5 ms, 1 % at 0.25 ms. The quasi-static
+    midspan deflection peak agrees to ~1e-5. The test asks for the 0.25 ms figures and for the
+    filtered error to fall at least 4-fold (second order) when dt halves.
     """
-    errors = {}
+    from scipy.signal import butter, sosfiltfilt
+
+    runs = {}
     for dt in (5e-4, 2.5e-4):
         data = _one_car_case(dt)
         out = run_scenario(scenario(data, f"one-car-{dt}"), tmp_path / f"{dt}", report=False)
         assert out.error is None
-        got = read(out.results, ["midspan"])
-        w_ref, F_ref = _independent_solution(data, got["time"])
+        runs[dt] = read(out.results, ["midspan"])
+    fine = runs[2.5e-4]
+    w_ref, F_ref = _independent_solution(_one_car_case(2.5e-4), fine["time"])
+    errors = {}
+    for dt, got, stride in ((5e-4, runs[5e-4], 2), (2.5e-4, fine, 1)):
         w = got["displacement"][:, 0]
         peak_err = abs(w.min() - w_ref.min()) / abs(w_ref.min())
-        dyn_ref = F_ref - F_ref[0]
-        force_err = np.max(np.abs((got["force"] - got["force"][0]) - dyn_ref)) / np.max(
-            np.abs(dyn_ref)
-        )
-        errors[dt] = (peak_err, force_err)
-    fine, coarse = errors[2.5e-4], errors[5e-4]
-    assert fine[0] < 0.01, errors
-    assert fine[1] < 0.02, errors
-    assert fine[1] < coarse[1], errors
+        sos = butter(4, 40.0, fs=1.0 / dt, output="sos")
+        ref = sosfiltfilt(sos, F_ref[::stride] - F_ref[0], axis=0)
+        sim = sosfiltfilt(sos, got["force"] - got["force"][0], axis=0)
+        errors[dt] = (peak_err, rel_diff(sim, ref))
+    assert errors[2.5e-4][0] < 0.01, errors
+    assert errors[5e-4][0] < 0.01, errors
+    assert errors[2.5e-4][1] < 0.02, errors
+    assert errors[2.5e-4][1] < errors[5e-4][1] / 4.0, errors
 
 
 # --------------------------------------------------------------------------- (c)
 
 
+BUMP_HEIGHT = 1e-3
+
+
 def test_bump_lifts_wheels_and_contact_is_regained(tmp_path):
     data = quick_data()
-    # a 20 mm, 1 m bump at midspan: at 75 m/s a 75 Hz pulse whose upward wheel acceleration
-    # (2 pi 75)^2 * 10 mm ~ 2200 m/s^2 far exceeds what the static load can hold down (g)
-    data["track"]["irregularity"] = {"kind": "bump", "position": 12.0, "length": 1.0, "height": 0.02}
-    data["integrator"]["end_time"] = 0.75
+    # a 1 mm, 1 m cosine bump at midspan: at 75 m/s a 75 Hz pulse; a wheel following it would
+    # need (2 pi 75)^2 * 0.5 mm ~ 110 m/s^2 downwards, far beyond what the static load (g) and
+    # the suspension can give, so it flies over the bump and lands again
+    data["track"]["irregularity"] = {
+        "kind": "bump", "position": 12.0, "length": 1.0, "height": BUMP_HEIGHT
+    }
+    data["integrator"]["end_time"] = 1.2
     out = run_scenario(scenario(data, "bump"), tmp_path, report=False)
     assert out.error is None
     got = read(out.results, ["midspan"])
