@@ -95,9 +95,14 @@ def compute_modes(
         except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
             msg = f"model {model.name!r}: eigen solution for {k} modes failed: {exc}"
             raise EigenError(msg) from None
-        if cutoff_hz is None or k >= limit or lam[-1] > (2.0 * math.pi * cutoff_hz) ** 2:
+        target = (2.0 * math.pi * cutoff_hz) ** 2 if cutoff_hz is not None else 0.0
+        if cutoff_hz is None or k >= limit or lam[-1] > target:
             break
-        k = min(2 * k, limit)
+        # Mode count grows about linearly with frequency for beam and plate-like structures
+        # (N ~ f^(1/2) for a beam, ~ f for a plate): extrapolate, with a margin, rather than
+        # double, so a cut-off well above the first solve costs two solves, not five.
+        f_ratio = math.sqrt(target / lam[-1])
+        k = min(max(2 * k, math.ceil(1.25 * k * f_ratio) + 10), limit)
     if np.any(lam <= 0):
         msg = f"model {model.name!r}: {int(np.sum(lam <= 0))} mode(s) with omega^2 <= 0 (mechanism)"
         raise EigenError(msg)
@@ -113,7 +118,10 @@ def compute_modes(
     phi = phi / np.sqrt(mass)
     log.info(
         "model %r: %d modes, %.3g .. %.3g Hz",
-        model.name, omega.size, omega[0] / (2 * math.pi), omega[-1] / (2 * math.pi),
+        model.name,
+        omega.size,
+        omega[0] / (2 * math.pi),
+        omega[-1] / (2 * math.pi),
     )
     return ModalBasis(omega, np.ascontiguousarray(phi))
 
@@ -179,9 +187,7 @@ class ModalStepper:
         # -1: pad so that every such block exists.
         rows = np.vstack([basis.phi[self._rails.slot_dof], np.zeros((4, m))])
         first = 2 * np.arange(self._rails.node_x.size + 1)
-        self._blocks = np.ascontiguousarray(
-            np.stack([rows[first + k] for k in range(4)], axis=1)
-        )
+        self._blocks = np.ascontiguousarray(np.stack([rows[first + k] for k in range(4)], axis=1))
         obs = np.array([p.w_dof for p in model.observation_points], dtype=np.int64)
         self._phi_obs = np.where((obs >= 0)[:, None], basis.phi[np.maximum(obs, 0)], 0.0)
         self._state = np.zeros((3, m))
@@ -191,7 +197,11 @@ class ModalStepper:
         self._rows = np.zeros((0, 4, m))
         log.info(
             "modal stepper for %r: %d modes to %.4g Hz, dt = %g s, alpha = %g",
-            model.name, m, basis.omega[-1] / (2 * math.pi), self.dt, alpha,
+            model.name,
+            m,
+            basis.omega[-1] / (2 * math.pi),
+            self.dt,
+            alpha,
         )
 
     @property

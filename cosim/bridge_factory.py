@@ -119,7 +119,9 @@ def build_stepper(scenario: Scenario, model: BridgeModel, integrator: Integrator
     b = scenario.bridge
     if b.solver == "modal":
         from bridge_solver.modal import ModalStepper
+        from bridge_solver.mode_cache import cached_modes
 
+        basis = cached_modes(model, max_modes=b.modes.max_modes, cutoff_hz=b.modes.cutoff_hz)
         return ModalStepper(
             model,
             integrator.dt,
@@ -127,6 +129,7 @@ def build_stepper(scenario: Scenario, model: BridgeModel, integrator: Integrator
             max_modes=b.modes.max_modes,
             cutoff_hz=b.modes.cutoff_hz,
             damping_ratio=b.damping_ratio,
+            basis=basis,
         )
     from bridge_solver.full import FullOrderStepper
 

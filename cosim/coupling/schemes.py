@@ -24,6 +24,7 @@ from bridge_solver.stepping import BridgeStepper
 from cosim.coupling.accel import Acceleration, InterfaceNewton, NewtonContext
 from cosim.coupling.convergence import AbsRelMeasure
 from cosim.coupling.errors import ConvergenceError, CouplingError
+from cosim.coupling.flexibility import InterfaceFlexibility
 from cosim.coupling.interface import ContactInterface
 from cosim.coupling.sides import ForceDrivenVehicle
 
@@ -111,6 +112,13 @@ class ImplicitScheme(_Scheme):
         self.displacement_measure = displacement_measure
         self.max_iterations = max_iterations
         self._newton = isinstance(acceleration, InterfaceNewton)
+        self._flex: dict[float, InterfaceFlexibility] = {}
+
+    def _flexibility(self, dt: float) -> InterfaceFlexibility:
+        """The vehicle's step compliance is constant for a step size: analysed once."""
+        if dt not in self._flex:
+            self._flex[dt] = InterfaceFlexibility(self.vehicle.compliance(dt))
+        return self._flex[dt]
 
     def advance(
         self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
@@ -120,10 +128,13 @@ class ImplicitScheme(_Scheme):
         bridge_state = self.bridge.save_state()
         flexibility = None
         if self._newton:
-            flexibility = self.vehicle.compliance(dt).copy()
-            if active.size:
-                g = self.bridge.contact_flexibility(x[active], self.rails[active])
-                flexibility[np.ix_(active, active)] += g
+            flexibility = self._flexibility(dt)
+            g_rail = (
+                self.bridge.contact_flexibility(x[active], self.rails[active])
+                if active.size
+                else np.zeros((0, 0))
+            )
+            flexibility.set_step(active, g_rail)
         forces = guess
         predicted = None
         for iteration in range(1, self.max_iterations + 1):
@@ -142,7 +153,7 @@ class ImplicitScheme(_Scheme):
             new_forces = self.acceleration.update(forces, h)
             # Penetration expected for the new forces: from the sides' flexibility where it is
             # known (Newton), else the last one; the next evaluation is measured against it.
-            predicted = delta - flexibility @ (new_forces - forces) if self._newton else delta
+            predicted = delta - flexibility.matvec(new_forces - forces) if self._newton else delta
             forces = new_forces
         raise ConvergenceError(
             step,

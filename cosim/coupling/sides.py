@@ -62,3 +62,39 @@ class ForceDrivenVehicle(Protocol):
     def save_state(self) -> Any: ...
 
     def restore_state(self, state: Any) -> None: ...
+
+
+class DisplacementDrivenVehicle(Protocol):
+    """A vehicle stepped with the rail motion under its wheels (contract, kind b).
+
+    The input over a step is the rail-top motion at the END of the step (as the force input of
+    kind a): vertical displacement (m) and velocity (m/s) under each wheel at ``time + dt``,
+    z up, from the static equilibrium, irregularity included. The contact law is inside the
+    vehicle; its outputs are the contact forces at ``time + dt`` (N, compression positive).
+    """
+
+    wheels: Wheels
+    n_cars: int
+    can_rollback: bool
+    port: str  # "displacement-driven"
+
+    def step(self, time: float, dt: float, z_rail: NDArray, vz_rail: NDArray) -> None: ...
+
+    def contact_forces(self) -> NDArray:
+        """Contact forces at the end of the last step (N, compression positive)."""
+        ...
+
+    def wheel_motion(self) -> tuple[NDArray, NDArray]:
+        """Wheel displacement and velocity if the FMU offers them (else NaN)."""
+        ...
+
+    def car_accelerations(self) -> NDArray: ...
+
+    def force_sensitivity(self, dt: float, velocity_gain: float) -> NDArray:
+        """``K[i, j] = dF_i(t+dt) / dz_rail_j(t+dt)`` of the next step, the rail velocity
+        moving with the displacement as ``dvz = velocity_gain * dz`` (N/m)."""
+        ...
+
+    def save_state(self) -> Any: ...
+
+    def restore_state(self, state: Any) -> None: ...

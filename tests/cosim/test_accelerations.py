@@ -19,6 +19,7 @@ from cosim.coupling.accel import (
     NewtonContext,
 )
 from cosim.coupling.accel.iqn_ils import filtered_least_squares
+from cosim.coupling.flexibility import DenseFlexibility, InterfaceFlexibility
 
 
 def _problem(n: int, seed: int = 0):
@@ -49,7 +50,9 @@ def _iterate(accel, H, x0, max_it=200, tol=1e-9, context=None):
 
 def test_newton_is_exact_in_one_update_for_a_linear_problem() -> None:
     G, k, H, exact = _problem(8)
-    x, evaluations = _iterate(InterfaceNewton(), H, np.zeros(8), context=NewtonContext(G, k))
+    x, evaluations = _iterate(
+        InterfaceNewton(), H, np.zeros(8), context=NewtonContext(DenseFlexibility(G), k)
+    )
     # one update, then the evaluation that confirms it
     assert evaluations == 2
     np.testing.assert_allclose(x, exact, rtol=1e-12)
@@ -107,3 +110,26 @@ def test_every_scenario_name_has_a_class() -> None:
 
     names = get_args(Coupling.model_fields["acceleration"].annotation)
     assert set(names) == set(ACCELERATIONS)
+
+
+def test_structured_flexibility_solves_like_the_dense_matrix() -> None:
+    # Block-diagonal vehicle compliance (4 "cars" of 3 wheels) plus a bridge flexibility among
+    # wheels of two of the cars: the structured solve must equal the dense one (linear algebra).
+    rng = np.random.default_rng(3)
+    n, size = 12, 3
+    S = np.zeros((n, n))
+    for c in range(0, n, size):
+        B = rng.normal(size=(size, size))
+        S[c : c + size, c : c + size] = (B @ B.T + size * np.eye(size)) * 1e-9
+    active = np.array([2, 3, 4, 7])
+    R = rng.normal(size=(active.size, active.size))
+    g_rail = (R @ R.T + np.eye(active.size)) * 1e-9
+    G = S.copy()
+    G[np.ix_(active, active)] += g_rail
+    tangent = rng.uniform(0.0, 2e9, size=n)
+    rhs = rng.normal(size=n)
+    flex = InterfaceFlexibility(S)
+    flex.set_step(active, g_rail)
+    expected = DenseFlexibility(G).solve(tangent, rhs)
+    np.testing.assert_allclose(flex.solve(tangent, rhs), expected, rtol=1e-10)
+    np.testing.assert_allclose(flex.matvec(rhs), G @ rhs, rtol=1e-12)

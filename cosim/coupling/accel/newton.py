@@ -9,18 +9,27 @@ sides and a linear contact law it is exact in one iteration; the next evaluation
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
-import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lu_factor, lu_solve
+
+
+class Flexibility(Protocol):
+    """``G`` of one step: d(penetration)/d(force) is ``-G``."""
+
+    def matvec(self, x: NDArray) -> NDArray: ...
+
+    def solve(self, tangent: NDArray, rhs: NDArray) -> NDArray:
+        """``(I + diag(tangent) G)^-1 rhs``."""
+        ...
 
 
 @dataclass
 class NewtonContext:
     """The linearisation the scheme hands over for one iteration."""
 
-    flexibility: NDArray
-    """``G``: d(penetration)/d(force) is ``-G`` (n x n, this step)."""
+    flexibility: Flexibility
+    """``G`` of this step (see ``cosim.coupling.flexibility``)."""
     tangent: NDArray
     """``P'``: dF/d(delta) of the contact law at this iteration's penetration (n,)."""
 
@@ -36,10 +45,7 @@ class InterfaceNewton:
     def update(self, x: NDArray, h: NDArray) -> NDArray:
         if self.context is None:
             raise RuntimeError("InterfaceNewton.update called without a NewtonContext")
-        G, t = self.context.flexibility, self.context.tangent
-        A = t[:, None] * G
-        A[np.diag_indices_from(A)] += 1.0
-        return x + lu_solve(lu_factor(A, check_finite=False), h - x, check_finite=False)
+        return x + self.context.flexibility.solve(self.context.tangent, h - x)
 
     def window_done(self) -> None:
         self.context = None

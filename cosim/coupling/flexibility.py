@@ -1,0 +1,108 @@
+"""The interface flexibility of one step and the Newton solves with it, exploiting structure.
+
+``G = S + G_rail``: ``S`` is the vehicle's step compliance (constant for a linear vehicle,
+block-diagonal over groups of wheels that share a body, i.e. cars), ``G_rail`` the bridge's
+contact flexibility among the wheels on the bridge this step. Newton needs
+``(I + diag(t) G)^-1 r``: only the groups with a wheel on the bridge are coupled through the
+bridge and need one dense solve; every other group is an independent small system, solved
+all at once as a batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+
+class DenseFlexibility:
+    """A plain dense ``G`` (for small problems and tests)."""
+
+    def __init__(self, G: NDArray) -> None:
+        self.G = G
+
+    def matvec(self, x: NDArray) -> NDArray:
+        return self.G @ x
+
+    def solve(self, tangent: NDArray, rhs: NDArray) -> NDArray:
+        A = tangent[:, None] * self.G
+        A[np.diag_indices_from(A)] += 1.0
+        return np.linalg.solve(A, rhs)
+
+
+class InterfaceFlexibility:
+    """``S`` (fixed) plus the bridge's flexibility on the active wheels (set every step)."""
+
+    def __init__(self, compliance: NDArray) -> None:
+        self.S = np.asarray(compliance, dtype=float)
+        n = self.S.shape[0]
+        n_groups, label = connected_components(csr_matrix(self.S != 0.0), directed=False)
+        self.group_of = label
+        self.groups = [np.flatnonzero(label == g) for g in range(n_groups)]
+        sizes = {g.size for g in self.groups}
+        self._uniform = len(sizes) == 1
+        if self._uniform:
+            idx = np.stack(self.groups)
+            self._blocks = self.S[idx[:, :, None], idx[:, None, :]]
+        self.active = np.zeros(0, dtype=np.int64)
+        self.g_rail = np.zeros((0, 0))
+        self._set_coupling(np.zeros(0, dtype=np.int64), n)
+
+    def set_step(self, active: NDArray, g_rail: NDArray) -> None:
+        """The wheels on the bridge this step and the bridge's flexibility among them."""
+        self.active = active
+        self.g_rail = g_rail
+        self._set_coupling(active, self.S.shape[0])
+
+    def _set_coupling(self, active: NDArray, n: int) -> None:
+        coupled = np.unique(self.group_of[active]) if active.size else np.zeros(0, np.int64)
+        self._coupled_groups = coupled
+        self._c = (
+            np.concatenate([self.groups[g] for g in coupled])
+            if coupled.size
+            else np.zeros(0, np.int64)
+        )
+        free = np.setdiff1d(np.arange(len(self.groups)), coupled)
+        self._free_groups = free
+        if self._c.size:
+            Gc = self.S[np.ix_(self._c, self._c)].copy()
+            pos = np.searchsorted(self._c, active) if _is_sorted(self._c) else None
+            if pos is None:
+                where = {w: i for i, w in enumerate(self._c)}
+                pos = np.array([where[w] for w in active])
+            Gc[np.ix_(pos, pos)] += self.g_rail
+            self._Gc = Gc
+
+    def matvec(self, x: NDArray) -> NDArray:
+        y = self.S @ x
+        if self.active.size:
+            y[self.active] += self.g_rail @ x[self.active]
+        return y
+
+    def solve(self, tangent: NDArray, rhs: NDArray) -> NDArray:
+        """``(I + diag(tangent) G)^-1 rhs``."""
+        out = np.empty_like(rhs)
+        c = self._c
+        if c.size:
+            A = tangent[c, None] * self._Gc
+            A[np.diag_indices_from(A)] += 1.0
+            out[c] = np.linalg.solve(A, rhs[c])
+        free = self._free_groups
+        if free.size:
+            if self._uniform:
+                idx = np.stack([self.groups[g] for g in free])
+                A = tangent[idx][:, :, None] * self._blocks[free]
+                A += np.eye(idx.shape[1])
+                out[idx] = np.linalg.solve(A, rhs[idx][:, :, None])[:, :, 0]
+            else:
+                for g in free:
+                    i = self.groups[g]
+                    A = tangent[i, None] * self.S[np.ix_(i, i)]
+                    A[np.diag_indices_from(A)] += 1.0
+                    out[i] = np.linalg.solve(A, rhs[i])
+        return out
+
+
+def _is_sorted(a: NDArray) -> bool:
+    return bool(np.all(a[1:] > a[:-1]))
