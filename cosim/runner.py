@@ -104,7 +104,9 @@ def run_scenario(
             else float(integ.end_time)
         )
         n_steps = math.ceil(t_end / integ.dt - 1e-9)
-        scheme = _scheme(scenario, vehicle, bridge, interface)
+        scheme = _scheme(
+            scenario, vehicle, bridge, interface, lambda t: float(motion.speed(t))
+        )
         metadata = {
             "scenario_name": scenario.name,
             "scenario_toml": scenario_text,
@@ -116,7 +118,7 @@ def run_scenario(
             "alpha": integ.alpha,
             "bridge_length": model.length,
             "speed": scenario.motion.speed,
-            "scheme": scenario.coupling.scheme,
+            "scheme": scheme.name,
             "acceleration": scenario.coupling.acceleration,
             "bridge_solver": scenario.bridge.solver,
             "n_bridge_dof": model.n_dof,
@@ -131,7 +133,11 @@ def run_scenario(
             vehicle.n_cars,
             metadata,
         )
-        recorder.set_initial(interface.positions(0.0), interface.delta0)
+        displacement_driven = getattr(vehicle, "port", "") == "displacement-driven"
+        recorder.set_initial(
+            interface.positions(0.0),
+            np.zeros(wheels.n) if displacement_driven else interface.delta0,
+        )
         log.info("run %s: %d steps of %g s, %d wheels", scenario.name, n_steps, integ.dt, wheels.n)
         settings = LoopSettings(integ.dt, n_steps, scenario.coupling.extrapolation)
         error: BaseException | None = None
@@ -167,13 +173,49 @@ def run_scenario(
     return RunOutcome(run_dir, results, report_path, summary, error)
 
 
-def _scheme(scenario: Scenario, vehicle, bridge, interface):
+def _scheme(scenario: Scenario, vehicle, bridge, interface, speed=None):
+    """The scheme the scenario asks for, for the vehicle's port kind.
+
+    A vehicle that cannot roll back runs explicitly (Gauss-Seidel) with a warning naming the
+    reason, unless the scenario sets ``coupling.scheme = "implicit"`` itself (then the
+    implicit scheme refuses with that reason).
+    """
     c = scenario.coupling
-    if c.scheme == "jacobi":
-        return JacobiScheme(vehicle, bridge, interface)
-    if c.scheme == "gauss-seidel":
-        return GaussSeidelScheme(vehicle, bridge, interface)
+    name = c.scheme
+    if name == "implicit" and not vehicle.can_rollback and "scheme" not in c.model_fields_set:
+        log.warning(
+            "vehicle FMU cannot roll back (canGetAndSetFMUstate is false): the implicit "
+            "scheme is impossible, running the explicit gauss-seidel scheme instead"
+        )
+        name = "gauss-seidel"
     tol = c.tolerance
+    if getattr(vehicle, "port", "force-driven") == "displacement-driven":
+        from cosim.coupling.displacement_schemes import (
+            DisplacementGaussSeidelScheme,
+            DisplacementImplicitScheme,
+            DisplacementJacobiScheme,
+        )
+
+        speed = speed or (lambda t: scenario.motion.speed)
+        if name == "jacobi":
+            return DisplacementJacobiScheme(vehicle, bridge, interface, speed)
+        if name == "gauss-seidel":
+            return DisplacementGaussSeidelScheme(vehicle, bridge, interface, speed)
+        return DisplacementImplicitScheme(
+            vehicle,
+            bridge,
+            interface,
+            speed,
+            _acceleration(scenario),
+            AbsRelMeasure("force", tol.force_abs, tol.force_rel),
+            AbsRelMeasure("rail displacement", tol.displacement_abs, tol.displacement_rel),
+            c.max_iterations,
+            scenario.integrator.alpha,
+        )
+    if name == "jacobi":
+        return JacobiScheme(vehicle, bridge, interface)
+    if name == "gauss-seidel":
+        return GaussSeidelScheme(vehicle, bridge, interface)
     return ImplicitScheme(
         vehicle,
         bridge,

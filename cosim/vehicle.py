@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from cosim.coupling.sides import Wheels
 from cosim.errors import NotImplementedYetError
 from cosim.fmu.slave import VehicleSlave
-from cosim.scenario import BuiltinVehicle, Integrator, Scenario
+from cosim.scenario import BuiltinVehicle, FmuVehicle, Integrator, Scenario
 
 
 class FmuForceVehicle:
@@ -77,11 +77,28 @@ def vehicle_fmu_path(scenario: Scenario, cache_dir: Path | None = None) -> Path:
         from train_fmu.build import build_fmu
 
         return build_fmu(v.cars, cache_dir=cache_dir)
+    if isinstance(v, FmuVehicle):
+        return v.path
     raise NotImplementedYetError("vehicle.kind", v.kind)
 
 
-def open_vehicle(scenario: Scenario, integrator: Integrator, fmu: Path) -> FmuForceVehicle:
-    """Instantiate and initialise the vehicle FMU with the scenario's parameters."""
+def open_vehicle(scenario: Scenario, integrator: Integrator, fmu: Path):
+    """Instantiate and initialise the vehicle FMU with the scenario's parameters.
+
+    The built-in train runs through :class:`FmuForceVehicle`; any other FMU (``kind = "fmu"``)
+    through its mapping file (:mod:`cosim.mapped_vehicle`), force- or displacement-driven.
+    """
+    v = scenario.vehicle
+    if isinstance(v, FmuVehicle):
+        from cosim.mapped_vehicle import open_mapped_vehicle, resolve_for
+
+        return open_mapped_vehicle(
+            fmu,
+            resolve_for(fmu, v.mapping),
+            dict(v.parameters),
+            alpha=integrator.alpha,
+            substeps=integrator.fmu_substeps,
+        )
     params: dict[str, float] = {"alpha": integrator.alpha, "substeps": integrator.fmu_substeps}
     params.update(scenario.vehicle.parameters)
     return FmuForceVehicle(VehicleSlave(fmu, params, instance_name=scenario.name))

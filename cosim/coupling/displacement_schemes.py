@@ -3,8 +3,9 @@
 The fixed point is still on the contact forces F: the bridge steps with -F, the rail-top
 motion under the wheels at t + dt is the vehicle's input for the same step (displacement
 w + r, r the irregularity; velocity the rate along the moving wheel,
-dw/dt + v dw/dx + r'(x) v), and the vehicle returns the contact forces h. Compared with the force-driven schemes only the evaluation is swapped (bridge
-first, then the vehicle); accelerations, measures and the loop are shared.
+dw/dt + v dw/dx + r'(x) v), and the vehicle returns the contact forces h. Compared with the
+force-driven schemes only the evaluation is swapped (bridge first, then the vehicle);
+accelerations, measures and the loop are shared.
 
 For the interface Newton the derivative is ``dh/dF = -K G``: G the bridge's contact
 flexibility, K the vehicle's force sensitivity to the rail motion of the step, taken along

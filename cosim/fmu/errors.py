@@ -36,3 +36,18 @@ class FmuCallError(FmuError):
         if self.messages:
             msg += ": " + "; ".join(self.messages)
         super().__init__(msg)
+
+
+class MappingError(FmuError):
+    """A mapping file that does not parse, or does not fit the FMU it maps.
+
+    ``problems`` holds one ``(key, message)`` pair per problem (all found at once); ``str()``
+    gives one line each, prefixed by the file, e.g.
+    ``quarter.toml: wheel.force: 'tyre.Fzz' is not a variable of quarter.fmu``.
+    """
+
+    def __init__(self, path: str, problems: list[tuple[str, str]]) -> None:
+        self.path = path
+        self.problems = problems
+        lines = [f"{path}: {k}: {m}" if k else f"{path}: {m}" for k, m in problems]
+        super().__init__("\n".join(lines))

@@ -1,0 +1,322 @@
+"""Hot-loop wrapper of any FMI 2.0 Co-Simulation vehicle FMU through a resolved mapping.
+
+Like :class:`~cosim.fmu.slave.VehicleSlave`, but the variables come from a mapping file
+(:mod:`cosim.fmu.mapping`) instead of the contract's names: value references are resolved
+once, inputs and outputs live in preallocated ctypes buffers, unit factors are applied on the
+way in and out, and every FMI call goes through one chokepoint that raises
+:class:`~cosim.fmu.errors.FmuCallError` (instance = the FMU's file name, so messages name
+the file). Outputs are checked for NaN / inf after every step: :class:`FmuOutputError`
+names the file, the variable and the time.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import shutil
+from collections import deque
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2FMUstate,
+)
+from numpy.typing import NDArray
+
+from cosim.fmu.errors import FmuCallError, FmuError
+from cosim.fmu.mapping import Port, ResolvedMapping
+
+__all__ = ["FmuOutputError", "MappedSlave"]
+
+log = logging.getLogger(__name__)
+
+_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING}
+
+
+class FmuOutputError(FmuError):
+    """An FMU output that is not finite after a step (the run stops there)."""
+
+
+class _Buffer:
+    """Value references and a ctypes double buffer for an ordered set of ports."""
+
+    def __init__(self, ports: Sequence[Port]) -> None:
+        self.ports = list(ports)
+        vrs = [vr for p in ports for vr in p.value_references]
+        self.n = len(vrs)
+        self.vr = (ctypes.c_uint * self.n)(*vrs)
+        self.buf = (ctypes.c_double * self.n)()
+        self.array = np.ctypeslib.as_array(self.buf) if self.n else np.zeros(0)
+        self.scale = np.concatenate(
+            [np.full(len(p.value_references), p.scale) for p in ports] or [np.zeros(0)]
+        )
+        self.names = [name for p in ports for name in p.names]
+        starts = np.cumsum([0] + [len(p.value_references) for p in ports])
+        self.slices = {
+            p.role: slice(int(a), int(b))
+            for p, a, b in zip(ports, starts[:-1], starts[1:], strict=True)
+        }
+
+
+class MappedSlave:
+    """One initialised instance of a vehicle FMU described by a resolved mapping.
+
+    Args:
+        fmu_path: the ``.fmu`` file (FMI 2.0 Co-Simulation).
+        mapping: the mapping resolved against this FMU.
+        inputs: input roles in the order :meth:`set_inputs` takes them.
+        outputs: output roles in the order :meth:`get_outputs` returns them.
+        parameters: start values by FMU variable name, set before initialisation.
+    """
+
+    def __init__(
+        self,
+        fmu_path: Path | str,
+        mapping: ResolvedMapping,
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        parameters: Mapping[str, float] | None = None,
+        *,
+        start_time: float = 0.0,
+    ) -> None:
+        self.path = Path(fmu_path)
+        self.mapping = mapping
+        self.instance = self.path.name
+        self.messages: deque[str] = deque(maxlen=20)
+        self.md = read_model_description(str(self.path))
+        cs = self.md.coSimulation
+        if self.md.fmiVersion != "2.0" or cs is None:
+            msg = f"{self.path}: not an FMI 2.0 Co-Simulation FMU (fmiVersion {self.md.fmiVersion})"
+            raise FmuError(msg)
+        self.can_rollback = bool(cs.canGetAndSetFMUstate)
+        self.has_derivatives = bool(cs.providesDirectionalDerivative)
+        self._vars = {v.name: v for v in self.md.modelVariables}
+        self._in = _Buffer([mapping.ports[r] for r in inputs])
+        self._out = _Buffer([mapping.ports[r] for r in outputs if r in mapping.ports])
+        self.output_roles = [r for r in outputs if r in mapping.ports]
+        self._seed = (ctypes.c_double * max(self._in.n, 1))()
+        self._dd = (ctypes.c_double * max(self._out.n, 1))()
+        self._unzip = extract(str(self.path))
+        self._callbacks = self._make_callbacks()
+        self._fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzip,
+            modelIdentifier=cs.modelIdentifier,
+            instanceName=self.instance,
+        )
+        self._c: Any = None
+        try:
+            self._fmu.instantiate(callbacks=self._callbacks)
+        except Exception as exc:
+            self._cleanup_dir()
+            raise FmuCallError("fmi2Instantiate", 3, self.instance, list(self.messages)) from exc
+        self._c = self._fmu.component
+        dll = self._fmu.dll
+        self._set_real, self._get_real, self._do_step = (
+            dll.fmi2SetReal,
+            dll.fmi2GetReal,
+            dll.fmi2DoStep,
+        )
+        io = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t]
+        self._set_real.argtypes = [*io, ctypes.POINTER(ctypes.c_double)]
+        self._get_real.argtypes = [*io, ctypes.POINTER(ctypes.c_double)]
+        self._do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        for f in (self._set_real, self._get_real, self._do_step):
+            f.restype = ctypes.c_int
+        self.time = start_time
+        try:
+            self._call(
+                "fmi2SetupExperiment",
+                0,
+                ctypes.c_double(0.0),
+                ctypes.c_double(start_time),
+                0,
+                ctypes.c_double(0.0),
+            )
+            self.set_parameters(parameters or {})
+            self._call("fmi2EnterInitializationMode")
+            self._call("fmi2ExitInitializationMode")
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ plumbing
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        def logger(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
+            text = (message or b"").decode("utf-8", "replace")
+            self.messages.append(text)
+            log.log(_LEVELS.get(status, logging.ERROR), "%s: %s", self.instance, text)
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        return cb
+
+    def _check(self, status: int, function: str) -> None:
+        """The chokepoint: FmuCallError for error, fatal or an illegal status."""
+        if status > 1:
+            messages = list(self.messages)
+            self.messages.clear()
+            raise FmuCallError(function, status, self.instance, messages)
+
+    def _call(self, function: str, *args: Any) -> None:
+        self.messages.clear()
+        self._check(getattr(self._fmu.dll, function)(self._c, *args), function)
+
+    def _cleanup_dir(self) -> None:
+        if self._unzip:
+            shutil.rmtree(self._unzip, ignore_errors=True)
+            self._unzip = ""
+
+    # ------------------------------------------------------------------ values
+
+    def set_parameters(self, values: Mapping[str, float]) -> None:
+        """Set Real / Integer / Boolean variables by name."""
+        unknown = sorted(set(values) - set(self._vars))
+        if unknown:
+            msg = f"{self.path}: no variable named {', '.join(map(repr, unknown))}"
+            raise FmuError(msg)
+        for name, value in values.items():
+            v = self._vars[name]
+            vr = (ctypes.c_uint * 1)(v.valueReference)
+            if v.type in ("Integer", "Boolean"):
+                if float(value) != int(value):
+                    msg = f"{self.path}: {name} = {value!r} must be an integer"
+                    raise FmuError(msg)
+                fn = "fmi2SetInteger" if v.type == "Integer" else "fmi2SetBoolean"
+                self._call(fn, vr, 1, (ctypes.c_int * 1)(int(value)))
+            elif v.type == "Real":
+                self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
+            else:
+                msg = f"{self.path}: {name} is of type {v.type}; cannot set it"
+                raise FmuError(msg)
+
+    def read(self, role: str) -> NDArray[np.float64]:
+        """Values of a mapped role in SI (slow path: geometry, checks)."""
+        port = self.mapping.ports[role]
+        n = len(port.value_references)
+        vrs = (ctypes.c_uint * n)(*port.value_references)
+        out = (ctypes.c_double * n)()
+        self.messages.clear()
+        self._check(self._get_real(self._c, vrs, n, out), "fmi2GetReal")
+        return np.array(out[:], dtype=np.float64) * port.scale
+
+    def start_values(self, role: str) -> NDArray[np.float64] | None:
+        """Start values of a mapped role in SI, or None if a variable has none."""
+        port = self.mapping.ports[role]
+        starts = [self._vars[n].start for n in port.names]
+        if any(s is None for s in starts):
+            return None
+        return np.array([float(s) for s in starts]) * port.scale
+
+    # ------------------------------------------------------------------ hot loop
+
+    def set_inputs(self, *values: NDArray[np.float64]) -> None:
+        """Inputs (SI) in the order given at construction, converted to the FMU's units."""
+        a = self._in.array
+        for port, v in zip(self._in.ports, values, strict=True):
+            s = self._in.slices[port.role]
+            a[s] = v
+            if port.scale != 1.0:
+                a[s] /= port.scale
+        status = self._set_real(self._c, self._in.vr, self._in.n, self._in.buf)
+        if status > 1:
+            self._check(status, "fmi2SetReal")
+
+    def do_step(self, dt: float) -> None:
+        """Advance from ``self.time`` to ``self.time + dt``; then check the outputs."""
+        self.messages.clear()
+        status = self._do_step(self._c, self.time, dt, 1)
+        if status > 1:
+            self._check(status, f"fmi2DoStep at t = {self.time:.6g} s")
+        self.time += dt
+
+    def get_outputs(self) -> NDArray[np.float64]:
+        """All mapped outputs in SI (a new array), checked to be finite."""
+        status = self._get_real(self._c, self._out.vr, self._out.n, self._out.buf)
+        if status > 1:
+            self._check(status, "fmi2GetReal")
+        values = self._out.array * self._out.scale
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            msg = (
+                f"{self.path}: output {self._out.names[bad]!r} = {self._out.array[bad]} "
+                f"at t = {self.time:.6g} s is not finite"
+            )
+            raise FmuOutputError(msg)
+        return values
+
+    def output(self, values: NDArray[np.float64], role: str) -> NDArray[np.float64]:
+        """The part of :meth:`get_outputs`' array that belongs to ``role``."""
+        return values[self._out.slices[role]]
+
+    # ------------------------------------------------------------------ state
+
+    def _need_state(self) -> None:
+        if not self.can_rollback:
+            msg = f"{self.path}: canGetAndSetFMUstate is false (no rollback)"
+            raise FmuError(msg)
+
+    def save_state(self) -> fmi2FMUstate:
+        self._need_state()
+        state = fmi2FMUstate()
+        self._call("fmi2GetFMUstate", ctypes.byref(state))
+        return state
+
+    def save_state_into(self, state: fmi2FMUstate) -> None:
+        self._call("fmi2GetFMUstate", ctypes.byref(state))
+
+    def restore_state(self, state: fmi2FMUstate) -> None:
+        self._call("fmi2SetFMUstate", state)
+
+    def free_state(self, state: fmi2FMUstate) -> None:
+        self._call("fmi2FreeFMUstate", ctypes.byref(state))
+
+    def directional_derivative(self, out_role: str, in_role: str) -> NDArray[np.float64]:
+        """``d out / d in`` in SI from ``fmi2GetDirectionalDerivative`` (one call per column)."""
+        if not self.has_derivatives:
+            msg = f"{self.path}: providesDirectionalDerivative is false"
+            raise FmuError(msg)
+        po, pi = self.mapping.ports[out_role], self.mapping.ports[in_role]
+        no, ni = len(po.value_references), len(pi.value_references)
+        vo = (ctypes.c_uint * no)(*po.value_references)
+        vi = (ctypes.c_uint * ni)(*pi.value_references)
+        seed = (ctypes.c_double * ni)()
+        res = (ctypes.c_double * no)()
+        jac = np.empty((no, ni))
+        fn = self._fmu.dll.fmi2GetDirectionalDerivative
+        for j in range(ni):
+            seed[:] = [0.0] * ni
+            seed[j] = 1.0
+            self.messages.clear()
+            self._check(fn(self._c, vo, no, vi, ni, seed, res), "fmi2GetDirectionalDerivative")
+            jac[:, j] = res[:]
+        return jac * (po.scale / pi.scale)
+
+    # ------------------------------------------------------------------ lifetime
+
+    def close(self) -> None:
+        """Terminate, free the instance and remove the extracted files (idempotent)."""
+        if self._c is not None:
+            try:
+                self._fmu.dll.fmi2Terminate(self._c)
+                self._fmu.freeInstance()
+            finally:
+                self._c = None
+                self._cleanup_dir()
+
+    def __enter__(self) -> MappedSlave:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
