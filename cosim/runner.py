@@ -12,7 +12,7 @@ import datetime as _dt
 import logging
 import math
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +24,7 @@ from cosim.bridge_factory import build_bridge, build_stepper
 from cosim.coupling.accel import ACCELERATIONS
 from cosim.coupling.convergence import AbsRelMeasure
 from cosim.coupling.interface import ContactInterface
-from cosim.coupling.loop import LoopSettings, run_loop
+from cosim.coupling.loop import LoopSettings, Observer, run_loop
 from cosim.coupling.schemes import GaussSeidelScheme, ImplicitScheme, JacobiScheme
 from cosim.errors import NotImplementedYetError
 from cosim.results import ResultsRecorder, git_revision
@@ -76,6 +76,7 @@ def run_scenario(
     scenario_text: str = "",
     progress: Callable[[int, int], None] | None = None,
     report: bool | None = None,
+    extra_observers: Sequence[Observer] = (),
 ) -> RunOutcome:
     """Run ``scenario`` end to end and write its run folder (see the module docstring)."""
     run_dir = make_run_dir(scenario, out)
@@ -104,9 +105,7 @@ def run_scenario(
             else float(integ.end_time)
         )
         n_steps = math.ceil(t_end / integ.dt - 1e-9)
-        scheme = _scheme(
-            scenario, vehicle, bridge, interface, lambda t: float(motion.speed(t))
-        )
+        scheme = _scheme(scenario, vehicle, bridge, interface, lambda t: float(motion.speed(t)))
         metadata = {
             "scenario_name": scenario.name,
             "scenario_toml": scenario_text,
@@ -150,7 +149,7 @@ def run_scenario(
                 interface,
                 scheme,
                 settings,
-                [recorder],
+                [recorder, *extra_observers],
                 None if progress is None else (lambda k: progress(k, n_steps)),
             )
         except BaseException as exc:

@@ -1,7 +1,9 @@
 """Typed errors of ros_nodes; each message names the file, topic or field at fault."""
 
+from cosim.errors import CosimError
 
-class RosNodesError(Exception):
+
+class RosNodesError(CosimError):
     """Base class of every error raised by ros_nodes."""
 
 

@@ -5,8 +5,10 @@ max and RMS vertical acceleration in Gal (unfiltered and low-passed), dominant f
 with the axle-passing frequency and the first vertical bending mode named, contact forces,
 wheel-load reduction and car-body acceleration.
 
-RMS window: the passage of the train over the bridge, from the first axle entering
-(x = 0) to the last axle leaving (x = bridge length); the maximum is over the whole record.
+RMS windows: the whole record (``rms_gal``: what ``cosim analyze`` computes from the MCAP
+recording of the same run) and the passage of the train over the bridge, from the first axle
+entering (x = 0) to the last axle leaving (x = bridge length) (``rms_gal_passage``); the
+maximum is over the whole record.
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ class PointSummary:
     name: str
     max_abs_gal: float
     rms_gal: float
+    rms_gal_passage: float
     max_abs_gal_filtered: float | None
     rms_gal_filtered: float | None
+    rms_gal_passage_filtered: float | None
     dominant_frequencies_hz: list[float]
 
 
@@ -40,21 +44,26 @@ def summarise(results: Path, lowpass_hz: float | None = 40.0) -> dict:
         t = f["time"][()]
         dt = float(f.attrs["dt"])
         fs = 1.0 / dt
-        mask = _passage_mask(f)
+        # Statistics over the computed steps 1..N (the initial state at t = 0 is not a
+        # sample the sensors publish), so they equal what cosim analyze finds in the MCAP.
+        mask = _passage_mask(f)[1:]
         points = []
         for name in f.get("observation", {}):
-            a = f[f"observation/{name}/acceleration"][()]
-            raw = peak_and_rms(a, mask)
-            filt = None
+            a = f[f"observation/{name}/acceleration"][1:]
+            raw, raw_passage = peak_and_rms(a), peak_and_rms(a, mask)
+            filt = filt_passage = None
             if lowpass_hz is not None and lowpass_hz < fs / 2 and a.size > 30:
-                filt = peak_and_rms(lowpass(a, fs, lowpass_hz), mask)
+                low = lowpass(a, fs, lowpass_hz)
+                filt, filt_passage = peak_and_rms(low), peak_and_rms(low, mask)
             points.append(
                 PointSummary(
                     name,
                     raw.max_abs_gal,
                     raw.rms_gal,
+                    raw_passage.rms_gal,
                     None if filt is None else filt.max_abs_gal,
                     None if filt is None else filt.rms_gal,
+                    None if filt_passage is None else filt_passage.rms_gal,
                     dominant_frequencies(a, fs) if a.size > 8 else [],
                 )
             )
@@ -73,7 +82,8 @@ def summarise(results: Path, lowpass_hz: float | None = 40.0) -> dict:
             "max_load_reduction": float(f["contact/load_reduction_max"][()].max(initial=0.0)),
             "speed_m_s": float(f.attrs.get("speed", float("nan"))),
             "axle_passing_frequency_hz": float(f.attrs.get("speed", float("nan"))) / AXLE_SPACING,
-            "rms_window": "train on the bridge (first axle enters to last axle leaves)",
+            "rms_window": "rms_gal: whole record; rms_gal_passage: train on the bridge "
+            "(first axle enters to last axle leaves)",
             "lowpass_hz": lowpass_hz,
             "points": {p.name: asdict(p) for p in points},
         }
@@ -119,12 +129,13 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
         "",
         "## Vertical acceleration at the observation points",
         "",
-        f"Maximum over the whole record; RMS over the {summary['rms_window']}. Filtered: "
-        f"zero-phase 4th-order Butterworth low-pass at {lowpass_hz} Hz.",
+        "Maximum and RMS over the whole record; RMS passage: while the train is on the "
+        "bridge (first axle enters to last axle leaves). Filtered: zero-phase 4th-order "
+        f"Butterworth low-pass at {lowpass_hz} Hz.",
         "",
-        "| point | max (Gal) | RMS (Gal) | max filtered (Gal) | RMS filtered (Gal) | "
-        "dominant frequencies (Hz) |",
-        "|---|---|---|---|---|---|",
+        "| point | max (Gal) | RMS (Gal) | RMS passage (Gal) | max filtered (Gal) | "
+        "RMS filtered (Gal) | RMS passage filtered (Gal) | dominant frequencies (Hz) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     figures: list[str] = []
     with h5py.File(results, "r") as f:
@@ -135,7 +146,8 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
             freqs = ", ".join(f"{x:.1f}" for x in p["dominant_frequencies_hz"])
             lines.append(
                 f"| {name} | {p['max_abs_gal']:.2f} | {p['rms_gal']:.2f} | "
-                f"{fmt(p['max_abs_gal_filtered'])} | {fmt(p['rms_gal_filtered'])} | {freqs} |"
+                f"{p['rms_gal_passage']:.2f} | {fmt(p['max_abs_gal_filtered'])} | "
+                f"{fmt(p['rms_gal_filtered'])} | {fmt(p['rms_gal_passage_filtered'])} | {freqs} |"
             )
             a = f[f"observation/{name}/acceleration"][()]
             fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6))

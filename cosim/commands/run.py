@@ -35,6 +35,12 @@ class RunFailed(CosimError):
     type=click.Choice(["constant", "aitken", "iqn-ils", "newton"]),
     help="Override coupling.acceleration (implicit scheme).",
 )
+@click.option(
+    "--ros/--no-ros",
+    default=None,
+    help="Publish the sensor streams on ROS 2 and record them to run.mcap "
+    "(default: the scenario's output.mcap).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def run_cmd(
@@ -43,6 +49,7 @@ def run_cmd(
     dt: float | None,
     scheme: str | None,
     acceleration: str | None,
+    ros: bool | None,
     as_json: bool,
     quiet: bool,
 ) -> None:
@@ -78,8 +85,13 @@ def run_cmd(
             bar.update(k - bar.n)
             bar.set_postfix_str(f"t={k * loaded.integrator.dt:.3f} s", refresh=False)
 
+    text = scenario.read_text()
+    use_ros = loaded.output.mcap if ros is None else ros
     try:
-        outcome = run_scenario(loaded, out, scenario_text=scenario.read_text(), progress=progress)
+        if use_ros:
+            outcome = _run_with_ros(loaded, out, text)
+        else:
+            outcome = run_scenario(loaded, out, scenario_text=text, progress=progress)
     finally:
         if bar is not None:
             bar.close()
@@ -101,5 +113,33 @@ def run_cmd(
             )
         if outcome.report is not None:
             click.echo(f"report      {outcome.report}")
+        if (outcome.run_dir / "run.mcap").is_file():
+            click.echo(f"mcap        {outcome.run_dir / 'run.mcap'}")
     if outcome.error is not None:
         raise RunFailed(f"{outcome.error} (results so far in {outcome.results})")
+
+
+def _run_with_ros(scenario, out: Path | None, text: str):
+    """The run as a ROS 2 simulation node with a recorder process writing run.mcap."""
+    from cosim.analysis.report import summarise
+    from cosim.ros_run import run_with_recording
+    from cosim.runner import RunOutcome, make_run_dir
+
+    try:
+        from ros_nodes.errors import LaunchError
+    except ImportError as exc:
+        raise RunFailed(f"output.mcap needs the ROS 2 packages ({exc}); use --no-ros") from None
+    run_dir = make_run_dir(scenario, out)
+    error: BaseException | None = None
+    try:
+        run_with_recording(scenario, run_dir, text)
+    except LaunchError as exc:
+        error = exc
+    results = run_dir / "results.h5"
+    if not results.is_file():
+        raise RunFailed(f"the run wrote no results: {error}")
+    summary = summarise(results, scenario.output.lowpass_hz)
+    if error is None and summary["status"] != "completed":
+        error = RunFailed(summary["status"])
+    report = run_dir / "report.md"
+    return RunOutcome(run_dir, results, report if report.is_file() else None, summary, error)
