@@ -19,12 +19,23 @@ from cosim.errors import CosimError, ScenarioError
 EXAMPLES = """\b
 Examples:
   cosim validate scenarios/quick.toml
-  cosim run scenarios/shinkansen-viaduct.toml
+  cosim run scenarios/shinkansen-viaduct.toml          # the reference case, with run.mcap
+  cosim run scenarios/quick.toml --no-ros --json
+  cosim eigen scenarios/shinkansen-viaduct.toml --block 1 --modes 20 --json
+  cosim build-fmu --cars 16 --out train.fmu
+  cosim check-fmu my_vehicle.fmu --map my_vehicle.toml
+  cosim analyze logs/shinkansen-viaduct-*/run.mcap --lowpass 40
+  cosim record /bridge/point_1/imu /clock -o capture.mcap
+  cosim play logs/shinkansen-viaduct-*/run.mcap --rate 1.0
 """
 
 
 @click.group(
-    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+    context_settings={
+        "help_option_names": ["-h", "--help"],
+        "max_content_width": 110,
+        "terminal_width": 110,
+    },
     epilog=EXAMPLES,
 )
 @click.version_option(__version__, "-V", "--version", prog_name="cosim")
