@@ -319,3 +319,21 @@ def test_failed_run_keeps_completed_steps_and_cli_names_the_failure(tmp_path, ca
         assert f["time"].shape[0] == completed + 1
     assert status.startswith("failed at step") and "did not converge" in status
     assert 100 < completed < 400
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="lead's ImplicitScheme hands the acceleration's proposal to the sides unprojected: "
+    "a wheel in a gap converges at F ~ -1e-17 N and the contact-loss recorder aborts the run "
+    "(fix: np.maximum(self.acceleration.update(forces, h), 0.0) in ImplicitScheme.advance)",
+)
+def test_converged_forces_are_never_negative_at_a_coarse_step(tmp_path):
+    data = quick_data()
+    data["track"]["irregularity"] = {
+        "kind": "bump", "position": 12.0, "length": 1.0, "height": BUMP_HEIGHT
+    }
+    data["integrator"]["dt"] = 0.01  # the coarse step of the source: many losses
+    data["coupling"] = {"acceleration": "aitken"}
+    out = run_scenario(scenario(data, "coarse-bump"), tmp_path, report=False)
+    assert out.error is None, out.error
+    assert np.all(read(out.results, ["midspan"])["force"] >= 0.0)
