@@ -55,7 +55,7 @@ class _MappedVehicle:
             static_loads=self._static_loads(),
         )
         self._slot: fmi2FMUstate | None = None
-        self._values = np.zeros(0)
+        self._values = slave.get_outputs()  # at the end of initialisation (t = 0)
         self._sensitivity: dict[tuple[float, float], NDArray] = {}
         self._check_geometry()
 
@@ -202,8 +202,6 @@ class MappedDisplacementVehicle(_MappedVehicle):
         self._advance(time, dt, z_rail, vz_rail)
 
     def contact_forces(self) -> NDArray:
-        if self._values.size == 0:
-            return self.wheels.static_loads.copy()
         return self._role("contact_force")
 
     def wheel_motion(self) -> tuple[NDArray, NDArray]:

@@ -24,6 +24,7 @@ from bridge_solver.stepping import BridgeStepper
 from cosim.coupling.accel import Acceleration, InterfaceNewton, NewtonContext
 from cosim.coupling.convergence import AbsRelMeasure
 from cosim.coupling.errors import ConvergenceError, CouplingError
+from cosim.coupling.flexibility import DenseFlexibility
 from cosim.coupling.interface import ContactInterface
 from cosim.coupling.schemes import StepResult
 from cosim.coupling.sides import DisplacementDrivenVehicle
@@ -166,7 +167,9 @@ class DisplacementImplicitScheme(_DisplacementScheme):
                 return self._result(forces, w, v, w + r, iteration, self.force_measure.norm)
             if flexibility is not None:
                 # dh/dF = -K G: the Newton context's "tangent * flexibility" with unit tangent.
-                self.acceleration.context = NewtonContext(flexibility[1].copy(), np.ones(w.size))
+                self.acceleration.context = NewtonContext(
+                    DenseFlexibility(flexibility[1].copy()), np.ones(w.size)
+                )
             new_forces = self.acceleration.update(forces, h)
             predicted = w - flexibility[0] @ (new_forces - forces) if flexibility else w
             forces = new_forces

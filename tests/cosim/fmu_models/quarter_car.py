@@ -1,0 +1,119 @@
+"""A force-driven quarter car (hub mass on the contact, body on a spring-damper) for pythonfmu.
+
+Port kind a of docs/vehicle-fmu-contract.md with names and units unlike ours: input
+``tyre.Fz`` (kN, compression), outputs ``hub.z`` (mm) and ``hub.vz`` (mm/s) from the static
+equilibrium, ``body.acc`` (m/s2). The force set before a step acts at its end; the step is
+the trapezoidal rule (Newmark gamma = 1/2, beta = 1/4) of
+
+    m_hub a_h = k (z_b - z_h) + c (v_b - v_h) + (F - F_static)
+    m_body a_b = k (z_h - z_b) + c (v_h - v_b)
+
+``nan_after`` / ``fail_after`` (s) make it misbehave on purpose (bad-FMU tests).
+"""
+
+import math
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+from units import add_units
+
+_STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
+
+
+class QuarterCar(Fmi2Slave):
+    author = "cosim tests"
+    description = "force-driven quarter car, kN / mm"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.m_body = 38000.0
+        self.m_hub = 2000.0
+        self.k_susp = 1.6e6
+        self.c_susp = 1.0e5
+        self.g = 9.81
+        self.track_offset = 700.0
+        self.nan_after = 1e9
+        self.fail_after = 1e9
+        self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
+        self.broken = 0.0
+        self.Fz = self.static_kN()
+        fixed = {"causality": Fmi2Causality.parameter, "variability": Fmi2Variability.fixed}
+        for name in ("m_body", "m_hub", "k_susp", "c_susp", "g", "track_offset"):
+            self.register_variable(Real(name, **fixed))
+        tunable = {"causality": Fmi2Causality.parameter, "variability": Fmi2Variability.tunable}
+        self.register_variable(Real("nan_after", **tunable))
+        self.register_variable(Real("fail_after", **tunable))
+        self.register_variable(
+            Real(
+                "Fz_static",
+                causality=Fmi2Causality.calculatedParameter,
+                variability=Fmi2Variability.fixed,
+                initial=Fmi2Initial.calculated,
+                getter=self.static_kN,
+            )
+        )
+        self.register_variable(
+            Real(
+                "tyre.Fz",
+                causality=Fmi2Causality.input,
+                variability=Fmi2Variability.continuous,
+                getter=lambda: self.Fz,
+                setter=lambda v: setattr(self, "Fz", v),
+            )
+        )
+        out = {"causality": Fmi2Causality.output, "variability": Fmi2Variability.continuous}
+        self.register_variable(Real("hub.z", getter=self.hub_z_mm, **out))
+        self.register_variable(Real("hub.vz", getter=lambda: 1e3 * self.vh, **out))
+        self.register_variable(Real("body.acc", getter=lambda: self.ab, **out))
+
+    def to_xml(self, model_options=dict()):  # noqa: B006 - pythonfmu's signature
+        units = {"tyre.Fz": "kN", "Fz_static": "kN", "hub.z": "mm", "hub.vz": "mm/s",
+                 "body.acc": "m/s2", "track_offset": "mm", "m_body": "kg", "m_hub": "kg",
+                 "k_susp": "N/m", "c_susp": "N.s/m", "g": "m/s2"}
+        return add_units(super().to_xml(model_options), units)
+
+    def static_kN(self):
+        return (self.m_body + self.m_hub) * self.g / 1e3
+
+    def hub_z_mm(self):
+        return math.nan if self.broken else 1e3 * self.zh
+
+    def exit_initialization_mode(self):
+        self.ah = (1e3 * self.Fz - 1e3 * self.static_kN()) / self.m_hub
+        self.ab = 0.0
+
+    def do_step(self, current_time, step_size):
+        if current_time + step_size > self.fail_after + 1e-12:
+            self.log(f"doStep at t = {current_time}: hub solver diverged", Fmi2Status.error)
+            return False
+        h, k, c = step_size, self.k_susp, self.c_susp
+        mh, mb = self.m_hub, self.m_body
+        f = 1e3 * (self.Fz - self.static_kN())
+        # predictors u* = u + h v + h^2/4 a, v* = v + h/2 a;
+        # then (M + h/2 C + h^2/4 K) a1 = f1 - C v* - K u*
+        uh = self.zh + h * self.vh + h * h / 4 * self.ah
+        ub = self.zb + h * self.vb + h * h / 4 * self.ab
+        wh = self.vh + h / 2 * self.ah
+        wb = self.vb + h / 2 * self.ab
+        s = c * h / 2 + k * h * h / 4
+        a11, a12, a22 = mh + s, -s, mb + s
+        rh = f - c * (wh - wb) - k * (uh - ub)
+        rb = -c * (wb - wh) - k * (ub - uh)
+        det = a11 * a22 - a12 * a12
+        ah1 = (a22 * rh - a12 * rb) / det
+        ab1 = (a11 * rb - a12 * rh) / det
+        self.zh = uh + h * h / 4 * ah1
+        self.zb = ub + h * h / 4 * ab1
+        self.vh = wh + h / 2 * ah1
+        self.vb = wb + h / 2 * ab1
+        self.ah, self.ab = ah1, ab1
+        if current_time + step_size > self.nan_after + 1e-12:
+            self.broken = 1.0
+        return True
+
+    def _get_fmu_state(self):
+        return {name: getattr(self, name) for name in _STATE}
+
+    def _set_fmu_state(self, state):
+        for name, value in state.items():
+            setattr(self, name, value)
