@@ -36,43 +36,44 @@ class InterfaceFlexibility:
 
     def __init__(self, compliance: NDArray) -> None:
         self.S = np.asarray(compliance, dtype=float)
-        n = self.S.shape[0]
         n_groups, label = connected_components(csr_matrix(self.S != 0.0), directed=False)
         self.group_of = label
         self.groups = [np.flatnonzero(label == g) for g in range(n_groups)]
-        sizes = {g.size for g in self.groups}
-        self._uniform = len(sizes) == 1
+        self._uniform = len({g.size for g in self.groups}) == 1
         if self._uniform:
             idx = np.stack(self.groups)
             self._blocks = self.S[idx[:, :, None], idx[:, None, :]]
         self.active = np.zeros(0, dtype=np.int64)
         self.g_rail = np.zeros((0, 0))
-        self._set_coupling(np.zeros(0, dtype=np.int64), n)
+        self._key: bytes | None = None
+        self._set_coupling(self.active)
 
     def set_step(self, active: NDArray, g_rail: NDArray) -> None:
         """The wheels on the bridge this step and the bridge's flexibility among them."""
         self.active = active
         self.g_rail = g_rail
-        self._set_coupling(active, self.S.shape[0])
+        self._set_coupling(active)
 
-    def _set_coupling(self, active: NDArray, n: int) -> None:
+    def _set_coupling(self, active: NDArray) -> None:
         coupled = np.unique(self.group_of[active]) if active.size else np.zeros(0, np.int64)
-        self._coupled_groups = coupled
-        self._c = (
-            np.concatenate([self.groups[g] for g in coupled])
-            if coupled.size
-            else np.zeros(0, np.int64)
-        )
-        free = np.setdiff1d(np.arange(len(self.groups)), coupled)
-        self._free_groups = free
+        key = coupled.tobytes()
+        if key != self._key:
+            # Which groups the bridge couples changes only when a car enters or leaves it.
+            self._key = key
+            self._c = (
+                np.sort(np.concatenate([self.groups[g] for g in coupled]))
+                if coupled.size
+                else np.zeros(0, np.int64)
+            )
+            self._Sc = self.S[np.ix_(self._c, self._c)]
+            self._free_groups = np.setdiff1d(np.arange(len(self.groups)), coupled)
+            if self._uniform and self._free_groups.size:
+                self._free_idx = np.stack([self.groups[g] for g in self._free_groups])
+                self._free_blocks = self._blocks[self._free_groups]
         if self._c.size:
-            Gc = self.S[np.ix_(self._c, self._c)].copy()
-            pos = np.searchsorted(self._c, active) if _is_sorted(self._c) else None
-            if pos is None:
-                where = {w: i for i, w in enumerate(self._c)}
-                pos = np.array([where[w] for w in active])
-            Gc[np.ix_(pos, pos)] += self.g_rail
-            self._Gc = Gc
+            pos = np.searchsorted(self._c, active)
+            self._Gc = self._Sc.copy()
+            self._Gc[np.ix_(pos, pos)] += self.g_rail
 
     def matvec(self, x: NDArray) -> NDArray:
         y = self.S @ x
@@ -91,8 +92,8 @@ class InterfaceFlexibility:
         free = self._free_groups
         if free.size:
             if self._uniform:
-                idx = np.stack([self.groups[g] for g in free])
-                A = tangent[idx][:, :, None] * self._blocks[free]
+                idx = self._free_idx
+                A = tangent[idx][:, :, None] * self._free_blocks
                 A += np.eye(idx.shape[1])
                 out[idx] = np.linalg.solve(A, rhs[idx][:, :, None])[:, :, 0]
             else:
@@ -102,7 +103,3 @@ class InterfaceFlexibility:
                     A[np.diag_indices_from(A)] += 1.0
                     out[i] = np.linalg.solve(A, rhs[i])
         return out
-
-
-def _is_sorted(a: NDArray) -> bool:
-    return bool(np.all(a[1:] > a[:-1]))

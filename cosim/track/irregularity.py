@@ -44,7 +44,7 @@ class Irregularity(Protocol):
 def _args(x: ArrayLike, rail: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     xa = np.asarray(x, dtype=float)
     ra = np.asarray(rail)
-    if not np.all(np.isin(ra, RAILS)):
+    if ra.size and not (ra.min() >= 0 and ra.max() <= 1 and np.all(ra == np.floor(ra))):
         msg = f"rail index {np.unique(ra[~np.isin(ra, RAILS)]).tolist()}: must be 0 or 1"
         raise IrregularityError(msg)
     xa, ra = np.broadcast_arrays(xa, ra.astype(np.int64))
