@@ -20,7 +20,8 @@ exactly the equations solved here in one system per step, in-process and without
 Unknowns per step: the end-of-step displacements of train and bridge, ``U = (u_t, u_b)``.
 With ``delta = delta0 + r + H U``, ``H = [-B^T, N_b]``, the load is ``f = -H^T F - (B F0, 0)``
 and Newton's Jacobian ``K_eff + (1+a) H^T diag(P') H``, ``K_eff = M/(beta dt^2) +
-(1+a)(gamma/(beta dt) C + K)``; each iteration is one sparse LU (SuperLU, ``splu``).
+(1+a)(gamma/(beta dt) C + K)``; each iteration is one LU: dense (LAPACK) for small systems
+(a train and a modal bridge), sparse (SuperLU, ``splu``) for a full-order bridge.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy import sparse
 from scipy.sparse import linalg as spla
@@ -55,6 +57,9 @@ FORCE_REL_TOL = 1e-12
 FORCE_ABS_TOL = 1e-9
 """... plus this absolute amount, N."""
 MAX_NEWTON = 50
+DENSE_LIMIT = 2000
+"""Systems with at most this many unknowns (train + modal bridges) are solved densely: SuperLU
+on a small, nearly full Jacobian costs more than LAPACK."""
 
 
 class MonolithicError(CosimError):
@@ -87,7 +92,7 @@ def _bridge_equations(stepper, model) -> _Bridge:
             M=sparse.identity(m, format="csr"),
             C=sparse.diags(2.0 * zeta * omega, format="csr"),
             K=sparse.diags(omega**2, format="csr"),
-            rail_matrix=lambda x, r: sparse.csr_matrix(rails.matrix(x, r) @ phi),
+            rail_matrix=lambda x, r: np.asarray(rails.matrix(x, r) @ phi),
             observe=obs_rows.reshape(len(obs), m),
         )
     n = model.n_dof
@@ -105,8 +110,13 @@ def _bridge_equations(stepper, model) -> _Bridge:
     )
 
 
-def run_monolithic(scenario: Scenario, n_steps: int | None = None) -> dict[str, NDArray]:
+def run_monolithic(
+    scenario: Scenario, n_steps: int | None = None, *, dense: bool | None = None
+) -> dict[str, NDArray]:
     """Solve the scenario's coupled equations monolithically; arrays over steps 0..n.
+
+    ``dense``: solve each Newton system with LAPACK (True) or SuperLU (False); default by
+    size (:data:`DENSE_LIMIT` unknowns).
 
     Returns ``time`` (n+1,), ``force``, ``penetration``, ``wheel_z``, ``rail_w``, ``position``
     (n+1, wheels), ``displacement``, ``velocity``, ``acceleration`` (n+1, points) at the
@@ -152,21 +162,44 @@ def run_monolithic(scenario: Scenario, n_steps: int | None = None) -> dict[str, 
             else float(integ.end_time)
         )
         n_steps = math.ceil(t_end / integ.dt - 1e-9)
-    return _integrate(interface, train, bridge, integ.dt, integ.alpha, n_steps, model)
+    return _integrate(interface, train, bridge, integ.dt, integ.alpha, n_steps, model, dense)
 
 
-def _integrate(interface, train, bridge: _Bridge, dt, alpha, n_steps, model) -> dict:
+def _integrate(interface, train, bridge: _Bridge, dt, alpha, n_steps, model, dense) -> dict:
+    static = interface.wheels.static_loads
+    rails = interface.wheels.rails
     p = HHTParameters(alpha)
     a_, g_, b_ = p.alpha, p.gamma, p.beta
     nt = train.M.shape[0]
     nb = bridge.M.shape[0]
+    if dense is None:
+        dense = nt + nb <= DENSE_LIMIT
     M = sparse.block_diag([sparse.csr_matrix(train.M), bridge.M], format="csr")
     C = sparse.block_diag([sparse.csr_matrix(train.C), bridge.C], format="csr")
     K = sparse.block_diag([sparse.csr_matrix(train.K), bridge.K], format="csr")
-    K_eff = (M / (b_ * dt * dt) + (1.0 + a_) * (C * (g_ / (b_ * dt)) + K)).tocsc()
-    BT = sparse.csr_matrix(-train.B.T)
-    static = interface.wheels.static_loads
-    rails = interface.wheels.rails
+    K_eff = M / (b_ * dt * dt) + (1.0 + a_) * (C * (g_ / (b_ * dt)) + K)
+    if dense:
+        M, C, K, K_eff = (np.asarray(A.toarray()) for A in (M, C, K, K_eff))
+        BT = -train.B.T
+    else:
+        K_eff = K_eff.tocsc()
+        BT = sparse.csr_matrix(-train.B.T)
+
+    def interface_matrix(x: NDArray) -> NDArray | sparse.csr_matrix:
+        """H = [-B^T, N_b]: d(penetration)/d(unknowns)."""
+        Nb = bridge.rail_matrix(x, rails)
+        if dense:
+            return np.hstack([BT, Nb.toarray() if sparse.issparse(Nb) else Nb])
+        return sparse.hstack([BT, sparse.csr_matrix(Nb)], format="csr")
+
+    def solve(kt: NDArray, H, R: NDArray) -> NDArray:
+        """J^-1 R with J = K_eff + (1+a) H^T diag(kt) H."""
+        if dense:
+            J = K_eff + (1.0 + a_) * (H.T * kt) @ H
+            return scipy.linalg.solve(J, R, assume_a="sym", check_finite=False)
+        J = K_eff + (1.0 + a_) * (H.T @ sparse.diags(kt) @ H)
+        return spla.splu(J.tocsc()).solve(R)
+
     f_static = np.concatenate([train.B @ static, np.zeros(nb)])
     n_w, n_p = static.size, bridge.observe.shape[0]
 
@@ -193,7 +226,7 @@ def _integrate(interface, train, bridge: _Bridge, dt, alpha, n_steps, model) -> 
         t1 = (step + 1) * dt
         x = interface.positions(t1)
         base = interface.delta0 + interface.rail_top(x)
-        H = sparse.hstack([BT, bridge.rail_matrix(x, rails)], format="csr")
+        H = interface_matrix(x)
         up = u + dt * v + dt * dt * (0.5 - b_) * acc
         vp = v + dt * (1.0 - g_) * acc
         hist = (1.0 + a_) * (K @ up + C @ vp) - a_ * (K @ u + C @ v) + a_ * f_n
@@ -212,8 +245,7 @@ def _integrate(interface, train, bridge: _Bridge, dt, alpha, n_steps, model) -> 
             # R(u1) = M a1 + (1+a)(C v1 + K u1) - a (C v + K u) - (1+a) f1 + a f0
             R = M @ a1 + (1.0 + a_) * (K @ (u1 - up) + C @ (g_ * dt * a1)) + hist
             R -= (1.0 + a_) * f1
-            J = K_eff + (1.0 + a_) * (H.T @ sparse.diags(kt) @ H)
-            u1 = u1 - spla.splu(J.tocsc()).solve(R)
+            u1 = u1 - solve(kt, H, R)
             F_old = F
         else:
             worst = int(np.argmax(change))

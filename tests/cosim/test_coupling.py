@@ -124,7 +124,9 @@ CASES = {
 @pytest.fixture(scope="module", params=list(CASES))
 def case(request):
     data = CASES[request.param]()
-    mono = run_monolithic(scenario(data, request.param))
+    # the full-order case exercises the sparse (SuperLU) path, the modal ones the dense one
+    dense = request.param != "continuous-full"
+    mono = run_monolithic(scenario(data, request.param), dense=dense)
     return request.param, data, mono
 
 
