@@ -1,0 +1,52 @@
+"""``cosim check-fmu``: can this vehicle FMU run in the master, and with which schemes?"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+__all__ = ["check_fmu_cmd"]
+
+
+@click.command(
+    "check-fmu",
+    epilog="\b\nExamples:\n  cosim check-fmu train.fmu\n"
+    "  cosim check-fmu QuarterCar.fmu --map quarter_car.toml --json",
+)
+@click.argument("fmu", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--map",
+    "mapping",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Mapping file (TOML) of the FMU's variables; default: the contract's names.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.pass_context
+def check_fmu_cmd(ctx: click.Context, fmu: Path, mapping: Path | None, as_json: bool) -> None:
+    """Validate a vehicle FMU, its mapping and a smoke run; exit 0 usable, 1 with limits,
+    2 unusable."""
+    from cosim.fmu.check import check_fmu
+
+    report = check_fmu(fmu, mapping)
+    if as_json:
+        click.echo(json.dumps(report.to_dict(), indent=2))
+    else:
+        click.echo(f"fmu         {fmu}")
+        if report.model_name:
+            click.echo(f"model       {report.model_name} (FMI {report.fmi_version})")
+        if report.port:
+            click.echo(f"port        {report.port}, mapping {report.mapping or 'contract names'}")
+        for name, value in report.capabilities.items():
+            click.echo(f"  {name:<30} {'yes' if value else 'no'}")
+        for finding in report.findings:
+            click.echo(f"{finding.level:<6} {finding.message}")
+        for key, value in report.smoke.items():
+            click.echo(f"smoke       {key} = {value:.3g}")
+        if report.schemes:
+            click.echo("schemes")
+            for name, why in report.schemes.items():
+                click.echo(f"  {name:<18} {why}")
+        click.echo(f"verdict     {report.verdict}")
+    ctx.exit(report.exit_code)
