@@ -7,7 +7,18 @@ from pathlib import Path
 
 import click
 
+from cosim.errors import CosimError
+
 __all__ = ["check_fmu_cmd"]
+
+
+class FmuNotFullyUsable(CosimError):
+    """The verdict is "usable with limits" (exit 1) or "unusable" (exit 2); the CLI prints the
+    message without a traceback and exits with ``exit_code``."""
+
+    def __init__(self, message: str, exit_code: int) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
 
 
 @click.command(
@@ -23,8 +34,7 @@ __all__ = ["check_fmu_cmd"]
     help="Mapping file (TOML) of the FMU's variables; default: the contract's names.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.pass_context
-def check_fmu_cmd(ctx: click.Context, fmu: Path, mapping: Path | None, as_json: bool) -> None:
+def check_fmu_cmd(fmu: Path, mapping: Path | None, as_json: bool) -> None:
     """Validate a vehicle FMU, its mapping and a smoke run; exit 0 usable, 1 with limits,
     2 unusable."""
     from cosim.fmu.check import check_fmu
@@ -49,4 +59,5 @@ def check_fmu_cmd(ctx: click.Context, fmu: Path, mapping: Path | None, as_json: 
             for name, why in report.schemes.items():
                 click.echo(f"  {name:<18} {why}")
         click.echo(f"verdict     {report.verdict}")
-    ctx.exit(report.exit_code)
+    if report.exit_code:
+        raise FmuNotFullyUsable(f"{fmu}: {report.verdict}", report.exit_code)

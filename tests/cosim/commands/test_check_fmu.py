@@ -1,0 +1,165 @@
+"""cosim check-fmu: the verdict and exit code for good FMUs, one clear message per bad FMU."""
+
+from __future__ import annotations
+
+import json
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+from tests.cosim.conftest import MODELS
+
+
+def _check(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    code = main(["check-fmu", *map(str, args)])
+    out = capsys.readouterr()
+    assert "Traceback" not in out.out + out.err
+    return code, out.out + out.err
+
+
+def _rewrite(src: Path, dst: Path, edit) -> Path:
+    """Copy an FMU, passing each member's (name, bytes) through ``edit`` (None drops it)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            new = edit(item.filename, zin.read(item.filename))
+            if new is not None:
+                zout.writestr(item.filename, new)
+    return dst
+
+
+def _mapping(tmp_path: Path, replace: tuple[str, str]) -> Path:
+    text = (MODELS / "quarter_car.toml").read_text()
+    assert replace[0] in text
+    path = tmp_path / "edited.toml"
+    path.write_text(text.replace(*replace))
+    return path
+
+
+def test_good_fmu_is_usable_with_every_scheme(
+    pythonfmu_fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", MODELS / "quarter_car.toml")
+    assert code == 0, out
+    assert "verdict     usable" in out
+    assert re.search(r"implicit/newton +yes: step sensitivities by finite differences", out)
+
+
+def test_displacement_driven_fmu_json_report(
+    pythonfmu_fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out = _check(
+        capsys, pythonfmu_fmus["sprung_mass"], "--map", MODELS / "sprung_mass.toml", "--json"
+    )
+    report = json.loads(out)
+    assert code == 0 and report["port"] == "displacement-driven"
+    assert report["smoke"]["static_weight_error"] <= 1e-3
+    assert report["smoke"]["rolling_steps"] == 1000
+
+
+def test_builtin_train_checks_with_the_contract_names(capsys: pytest.CaptureFixture[str],
+                                                      tmp_path: Path) -> None:
+    from train_fmu.build import build_fmu
+
+    code, out = _check(capsys, build_fmu(1, cache_dir=tmp_path))
+    assert code == 0, out
+    assert "step-ahead directional derivatives" in out
+
+
+def test_fmu_without_state_is_usable_with_limits(
+    pythonfmu_fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    fmu = pythonfmu_fmus["quarter_car_no_state"]
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
+    assert code == 1, out
+    assert "limit  QuarterCar.fmu: no rollback: explicit coupling only" in out
+    assert re.search(r"implicit/newton +no: canGetAndSetFMUstate is false", out)
+
+
+def test_static_loads_that_do_not_match_the_fmu_are_unusable(
+    pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The FMU's weight is (38000 + 2000) kg * 9.81 = 392.4 kN; the mapping claims 300 kN.
+    mapping = _mapping(tmp_path, ('static_load = { name = "Fz_static", unit = "kN" }',
+                                  "static_load = [300000.0]"))
+    code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", mapping)
+    assert code == 2
+    assert "the contact forces sum to the weight 300000 N only within" in out
+
+
+def test_not_a_zip(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fmu = tmp_path / "text.fmu"
+    fmu.write_text("not an archive")
+    code, out = _check(capsys, fmu)
+    assert code == 2
+    assert f"{fmu}: not a zip file (an FMU is a zip archive)" in out
+
+
+def test_no_model_description(
+    pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fmu = _rewrite(pythonfmu_fmus["quarter_car"], tmp_path / "nomd.fmu",
+                   lambda name, data: None if name == "modelDescription.xml" else data)
+    code, out = _check(capsys, fmu)
+    assert code == 2
+    assert f"{fmu}: no modelDescription.xml in the archive" in out
+
+
+def test_model_exchange_only(
+    pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def to_me(name: str, data: bytes) -> bytes:
+        if name != "modelDescription.xml":
+            return data
+        text = data.decode()
+        text = re.sub(r"<CoSimulation([^>]*?)canGetAndSetFMUstate", r"<ModelExchange\1"
+                      "canGetAndSetFMUstate", text)
+        return text.encode()
+
+    fmu = _rewrite(pythonfmu_fmus["quarter_car"], tmp_path / "me.fmu", to_me)
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
+    assert code == 2
+    assert "me.fmu: model exchange only: the master needs FMI Co-Simulation" in out
+
+
+def test_no_binary_for_this_platform(
+    pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import fmpy
+
+    fmu = _rewrite(pythonfmu_fmus["quarter_car"], tmp_path / "nobin.fmu",
+                   lambda name, data: None if name.startswith(f"binaries/{fmpy.platform}/")
+                   else data)
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
+    assert code == 2
+    assert f"nobin.fmu: no binary for {fmpy.platform} (binaries: " in out
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        (('force = { name = "tyre.Fz"', 'force = { name = "tyre.Fzz"'),
+         "edited.toml: wheel.force: 'tyre.Fzz' is not a variable of QuarterCar.fmu"),
+        (('displacement = { name = "hub.z"', 'displacement = { name = "tyre.Fz"'),
+         "edited.toml: wheel.displacement: 'tyre.Fz' has causality 'input', expected 'output'"),
+        (('unit = "mm/s"', 'unit = "m/s"'),
+         "edited.toml: wheel.velocity: 'hub.vz' is in 'mm/s' in the FMU, the mapping says 'm/s'"),
+        (('unit = "kN" }\ndisplacement', 'unit = "kip" }\ndisplacement'),
+         "edited.toml: wheel.force.unit: unknown unit 'kip'"),
+        (('unit = "kN" }\ndisplacement', 'unit = "mm" }\ndisplacement'),
+         "edited.toml: wheel.force: unit 'mm' is a length, expected a force"),
+    ],
+    ids=["missing-variable", "wrong-causality", "unit-mismatch", "unknown-unit", "wrong-quantity"],
+)
+def test_bad_mapping_is_named(
+    pythonfmu_fmus: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    replace: tuple[str, str],
+    message: str,
+) -> None:
+    code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", _mapping(tmp_path, replace))
+    assert code == 2
+    assert message in out, out
