@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from scipy.sparse import linalg as spla
 
 from bridge_solver.damping import modal_damping_ratios
-from bridge_solver.errors import EigenError, IntegratorError
+from bridge_solver.errors import EigenError, IntegratorError, LoadError
 from bridge_solver.hht import DiagonalHHT, HHTParameters
 from bridge_solver.loads import ContactInterpolation, RailInterpolator
 from bridge_solver.model import BridgeModel
@@ -193,6 +193,7 @@ class ModalStepper:
         self._state = np.zeros((3, m))
         self._load = np.zeros(m)
         self._where: tuple[NDArray, NDArray, ContactInterpolation] | None = None
+        self._psi_cache: tuple[NDArray, NDArray, NDArray] | None = None
         self._rows_node: NDArray[np.int64] | None = None
         self._rows = np.zeros((0, 4, m))
         log.info(
@@ -229,12 +230,32 @@ class ModalStepper:
                 self._rows_node[changed] = node[changed]
         return where, self._rows
 
+    def _psi(self, x: NDArray, rail: NDArray) -> NDArray[np.float64]:
+        """``psi = N Phi`` (n, m): mode shapes at the contacts, kept while they stay put.
+
+        Within a coupled step the master asks for loads, responses and the flexibility at the
+        same positions several times; computing psi once per position set makes each of
+        those a single small product.
+        """
+        c = self._psi_cache
+        if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
+            return c[2]
+        x, rail = self._rails.check(x, rail)
+        where, rows = self._contacts(x, rail)
+        psi = np.einsum("ckm,ck->cm", rows, where.weights)
+        self._psi_cache = (x.copy(), rail.copy(), psi)
+        return psi
+
     def modal_load(self, x: NDArray, rail: NDArray, force: NDArray) -> NDArray[np.float64]:
         """Modal forces Phi^T N^T f (m,) of ``force`` at ``(x, rail)``."""
-        x, rail = self._rails.check(x, rail, force)
-        where, rows = self._contacts(x, rail)
-        g = where.weights * np.asarray(force, dtype=float)[:, None]
-        return g.reshape(-1) @ rows.reshape(-1, rows.shape[2])
+        psi = self._psi(x, rail)
+        f = np.asarray(force, dtype=float)
+        if f.shape != (psi.shape[0],):
+            msg = f"contacts: force {f.shape} must have the shape of x ({psi.shape[0]},)"
+            raise LoadError(msg)
+        if not math.isfinite(float(f.sum())):
+            raise LoadError("contacts: positions x and forces must be finite")
+        return f @ psi
 
     # ------------------------------------------------------------------ BridgeStepper
     def step(self, x: NDArray, rail: NDArray, force: NDArray) -> None:
@@ -246,11 +267,7 @@ class ModalStepper:
 
     def rail_response(self, x: NDArray, rail: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         """Vertical displacement, velocity, acceleration of the rail at ``(x, rail)`` now."""
-        x, rail = self._rails.check(x, rail)
-        where, rows = self._contacts(x, rail)
-        n, m = where.node.size, self.n_modes
-        y = (rows.reshape(-1, m) @ np.ascontiguousarray(self._state.T)).reshape(n, 4, 3)
-        vals = np.einsum("ckj,ck->cj", y, where.weights)
+        vals = self._psi(x, rail) @ self._state.T
         return vals[:, 0], vals[:, 1], vals[:, 2]
 
     def observe(self) -> tuple[NDArray, NDArray, NDArray]:
@@ -260,9 +277,7 @@ class ModalStepper:
 
     def contact_flexibility(self, x: NDArray, rail: NDArray) -> NDArray:
         """G = psi diag((1+alpha) beta dt^2 / s_i) psi^T, psi = N Phi at ``(x, rail)``."""
-        x, rail = self._rails.check(x, rail)
-        where, rows = self._contacts(x, rail)
-        psi = np.einsum("ckm,ck->cm", rows, where.weights)
+        psi = self._psi(x, rail)
         return (psi * self._integ.flexibility) @ psi.T
 
     def save_state(self) -> ModalState:

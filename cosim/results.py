@@ -155,5 +155,5 @@ class ResultsRecorder:
 
 
 def _put(group: h5py.Group, name: str, data: NDArray, unit: str) -> None:
-    ds = group.create_dataset(name, data=data, compression="gzip", compression_opts=4)
+    ds = group.create_dataset(name, data=data, compression="gzip", compression_opts=1, shuffle=True)
     ds.attrs["unit"] = unit
