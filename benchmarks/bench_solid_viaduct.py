@@ -1,9 +1,9 @@
 """Benchmark: the 3-block solid viaduct at >= 100k DOFs.
 
 Prints the build/assembly time, the factorisation time of the HHT effective matrix, the time of
-one full-order HHT-alpha step, and the time for 200 modes by shift-invert Lanczos (eigsh with a
-SuperLU factor of ``K - sigma M``; scipy's default column ordering and the symmetric minimum-
-degree ordering, which suits 3D meshes much better). Not collected by pytest.
+one full-order HHT-alpha step, and the time for 200 modes by shift-invert Lanczos
+(``bridge_solver.eigen.solve_eigen``: CHOLMOD when scikit-sparse is importable, else SuperLU).
+Not collected by pytest.
 
 Usage: .venv/bin/python benchmarks/bench_solid_viaduct.py [mesh_size_m] [n_modes]
 """
@@ -14,19 +14,18 @@ import sys
 import time
 
 import numpy as np
-from scipy.sparse import linalg as sla
 
+from bridge_solver.eigen import solve_eigen
 from bridge_solver.full import FullOrderStepper
 from bridge_solver.models.viaduct_solid import solid_viaduct
 
 
-def _eigsh_mmd(K, M, n_modes: int, sigma: float) -> tuple[np.ndarray, float, float]:
-    t0 = time.perf_counter()
-    lu = sla.splu((K - sigma * M).tocsc(), permc_spec="MMD_AT_PLUS_A")
-    t_fac = time.perf_counter() - t0
-    op = sla.LinearOperator(K.shape, matvec=lu.solve, dtype=float)
-    w2, _ = sla.eigsh(K, k=n_modes, M=M, sigma=sigma, which="LM", OPinv=op)
-    return np.sort(np.sqrt(np.maximum(w2, 0)) / (2 * np.pi)), t_fac, time.perf_counter() - t0
+def _backend() -> str:
+    try:
+        import sksparse.cholmod  # noqa: F401  # type: ignore[import-not-found]
+    except ImportError:
+        return "SuperLU (scikit-sparse not installed)"
+    return "CHOLMOD"
 
 
 def main() -> None:
@@ -52,10 +51,10 @@ def main() -> None:
         stepper.step(x, rail, force)
     print(f"  one full-order HHT step: {(time.perf_counter() - t0) / n_steps * 1e3:.1f} ms")
     del stepper
-    sigma = -((2 * np.pi * 0.01) ** 2)
-    freq, t_fac, t_all = _eigsh_mmd(model.K, model.M, n_modes, sigma)
-    print(f"  {n_modes} modes, shift-invert eigsh (SuperLU, MMD_AT_PLUS_A): {t_all:.1f} s "
-          f"(factorisation {t_fac:.1f} s); {freq[0]:.3f} .. {freq[-1]:.2f} Hz")  # fmt: skip
+    t0 = time.perf_counter()
+    freq, _ = solve_eigen(model.K, model.M, n_modes)
+    print(f"  {n_modes} modes, shift-invert eigsh ({_backend()}): "
+          f"{time.perf_counter() - t0:.1f} s; {freq[0]:.3f} .. {freq[-1]:.2f} Hz")  # fmt: skip
     print("  first modes (Hz): " + " ".join(f"{f:.3f}" for f in freq[:8]))
 
 

@@ -10,7 +10,8 @@ facing line of the next block (a shear-key line; rotations free, since a line al
 the rotation about y free and the two girders 2 * column_line_y apart carry the rest). The
 rails of the loaded track (:mod:`bridge_solver.models.rail`) lie on deck-top nodes (their y is
 a grid line) with their translations tied to them (the rail keeps its own rotations), run
-continuously across the joints and onto the embankment.
+continuously across the joints and onto the embankment; their roll (rx) is held on the bridge
+(fastenings), since the solid deck has no rotations to tie it to.
 """
 
 from __future__ import annotations
@@ -183,7 +184,14 @@ def solid_viaduct(
             )
             on = on[np.argsort(mesh.nodes[on, 0])]
             deck = np.concatenate([starts[b] + on for b in range(blocks)])
-            handles.append(add_rail(builder, name, y, deck, spec, link="translations"))
+            handle = add_rail(builder, name, y, deck, spec, link="translations")
+            # The solid deck has no rotations to hold the rail's roll: the fastenings do
+            # (otherwise the rail's free torsion gives spurious modes from about 5 Hz).
+            on_bridge = handle.nodes[(builder.node_xyz[handle.nodes, 0] >= -_TOL)
+                                     & (builder.node_xyz[handle.nodes, 0]
+                                        <= bridge_length(design, blocks) + _TOL)]  # fmt: skip
+            builder.constraints.fix(on_bridge, (3,))
+            handles.append(handle)
     system = builder.assemble()
     model = _bridge_model(
         system, design, blocks, handles, starts, mesh, f"solid viaduct, {blocks} block(s)"
