@@ -25,6 +25,7 @@ __all__ = [
     "column_rows_x",
     "observation_xyz",
     "rail_lines_y",
+    "superimposed_mass",
 ]
 
 
