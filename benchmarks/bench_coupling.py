@@ -8,10 +8,12 @@ Prints (never asserts):
 3. mean and largest iterations per step for each acceleration of the implicit scheme.
 
 The wall time of a run is the loop's own (results.h5 ``wall_time_s``: no bridge assembly, eigen
-solution or FMU build); the monolithic time excludes those as well only approximately (it
-builds the same objects, timed separately and subtracted). Usage:
+solution or FMU build); the co-simulation/monolithic ratio compares totals, both of which build
+the same objects (bridge, cached modes, FMU). On the shared 2-core machine run it with one
+BLAS thread: with the default threads a 514-unknown dense solve took 110 ms instead of 7 ms
+(oversubscription).
 
-    .venv/bin/python benchmarks/bench_coupling.py [--sim-time 0.5] [--skip-viaduct]
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_coupling.py [--sim-time 0.4]
 """
 
 from __future__ import annotations
