@@ -323,13 +323,9 @@ def test_failed_run_keeps_completed_steps_and_cli_names_the_failure(tmp_path, ca
     assert 100 < completed < 400
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="lead's ImplicitScheme hands the acceleration's proposal to the sides unprojected: "
-    "a wheel in a gap converges at F ~ -1e-17 N and the contact-loss recorder aborts the run "
-    "(fix: np.maximum(self.acceleration.update(forces, h), 0.0) in ImplicitScheme.advance)",
-)
 def test_converged_forces_are_never_negative_at_a_coarse_step(tmp_path):
+    """Regression: unprojected iterates converged at F ~ -1e-17 N for a wheel in a gap and the
+    contact-loss recorder aborted the run (ImplicitScheme now projects onto F >= 0)."""
     data = quick_data()
     data["track"]["irregularity"] = {
         "kind": "bump", "position": 12.0, "length": 1.0, "height": BUMP_HEIGHT
