@@ -150,7 +150,8 @@ class ImplicitScheme(_Scheme):
                 return StepResult(forces, delta, z, vz, w_rail, iteration, self.force_measure.norm)
             if self._newton:
                 self.acceleration.context = NewtonContext(flexibility, tangent)
-            new_forces = self.acceleration.update(forces, h)
+            # contact forces cannot pull: a proposal below zero means the contact opens
+            new_forces = np.maximum(self.acceleration.update(forces, h), 0.0)
             # Penetration expected for the new forces: from the sides' flexibility where it is
             # known (Newton), else the last one; the next evaluation is measured against it.
             predicted = delta - flexibility.matvec(new_forces - forces) if self._newton else delta
