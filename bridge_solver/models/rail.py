@@ -41,7 +41,14 @@ log = logging.getLogger(__name__)
 
 __all__ = ["RailHandle", "RailSpec", "add_embankment", "add_rail", "rail_line"]
 
-_EMBANKMENT_FIXED = (0, 1, 3, 5)  # ux, uy, rx, rz held by the sleepers
+_EMBANKMENT_FIXED = (3, 5)  # rx, rz held by the sleepers
+_FAR_END_FIXED = (1, 2, 3, 4, 5)  # the rail continues on rigid ground: all but ux
+# ux (and uy but at the far end) stay free on the embankment: only the vertical support is
+# modelled there.
+# Holding them (as sleepers and ballast do, elastically) made the rails' axial and lateral
+# stiffness a support of the whole viaduct (its 3-block longitudinal sway went from 2.8 to
+# 8 Hz); longitudinal and lateral rail-structure interaction is outside the model, as
+# traction and creep are in the reference case.
 
 
 @dataclass(frozen=True)
@@ -108,8 +115,9 @@ def add_embankment(
     """Continue a rail from ``end_node`` over the embankment in ``direction`` (+1 or -1 in x).
 
     Adds nodes every ``spec.spacing`` (rounded so the length is exact), frame elements and the
-    Winkler foundation of ``lines`` rails; restrains ux, uy, rx, rz of the new nodes and fixes
-    the far end completely. Returns the new nodes ordered away from the bridge (empty if
+    Winkler foundation of ``lines`` rails; restrains rx, rz of the new nodes and uz and the
+    rotations of the far end (ux stays free: see ``_FAR_END_FIXED``). Returns the new
+    nodes ordered away from the bridge (empty if
     ``spec.transition_length`` is 0).
     """
     if direction not in (-1.0, 1.0):
@@ -128,7 +136,7 @@ def add_embankment(
     if spec.foundation_modulus > 0:
         builder.add_foundation(chain[:-1], chain[1:], lines * spec.foundation_modulus)
     builder.constraints.fix(new[:-1], _EMBANKMENT_FIXED)
-    builder.constraints.fix(new[-1:])
+    builder.constraints.fix(new[-1:], _FAR_END_FIXED)
     return new
 
 

@@ -157,7 +157,7 @@ class ImplicitScheme(_Scheme):
             predicted = delta - flexibility.matvec(new_forces - forces) if self._newton else delta
             forces = new_forces
         raise ConvergenceError(
-            step,
+            step + 1,  # 1-based like results.h5: step k ends at t = k dt
             time + dt,
             self.max_iterations,
             self.force_measure.worst,

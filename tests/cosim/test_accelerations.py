@@ -133,3 +133,16 @@ def test_structured_flexibility_solves_like_the_dense_matrix() -> None:
     expected = DenseFlexibility(G).solve(tangent, rhs)
     np.testing.assert_allclose(flex.solve(tangent, rhs), expected, rtol=1e-10)
     np.testing.assert_allclose(flex.matvec(rhs), G @ rhs, rtol=1e-12)
+
+
+def test_iqn_ils_on_a_single_contact_keeps_at_most_one_column() -> None:
+    # One wheel and a nonlinear law: several iterations, so more secant columns (1 x k) than
+    # rows pile up; only one can be independent. The fixed point of h = a - b x - c x^3 is
+    # the root of x + b x + c x^3 - a, found independently by Brent's method.
+    from scipy.optimize import brentq
+
+    a, b, c = 3.0, 2.0, 0.5
+    root = brentq(lambda x: x + b * x + c * x**3 - a, 0.0, a)
+    x, evaluations = _iterate(IQNILSAcceleration(0.1), lambda x: a - b * x - c * x**3, np.zeros(1))
+    assert evaluations > 3  # the columns did outnumber the rows
+    np.testing.assert_allclose(x, [root], rtol=1e-8)

@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 
 def filtered_least_squares(V: NDArray, r: NDArray, eps: float) -> tuple[NDArray, NDArray]:
     """Solve ``min |V c + r|`` dropping nearly dependent columns; returns (c, kept columns)."""
-    keep = np.arange(V.shape[1])
+    # at most as many columns as rows (the newest come first): more cannot be independent
+    keep = np.arange(min(V.shape[1], V.shape[0]))
     while keep.size:
         Q, R = np.linalg.qr(V[:, keep])
         diag = np.abs(np.diag(R))
