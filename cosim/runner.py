@@ -74,7 +74,7 @@ def run_scenario(
     out: Path | None = None,
     *,
     scenario_text: str = "",
-    progress: Callable[[int, int], None] | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
     report: bool | None = None,
     extra_observers: Sequence[Observer] = (),
 ) -> RunOutcome:
@@ -150,7 +150,9 @@ def run_scenario(
                 scheme,
                 settings,
                 [recorder, *extra_observers],
-                None if progress is None else (lambda k: progress(k, n_steps)),
+                None
+                if progress is None
+                else _progress_with_iterations(progress, n_steps, recorder),
             )
         except BaseException as exc:
             error = exc
@@ -170,6 +172,20 @@ def run_scenario(
     if error is not None and not isinstance(error, Exception):
         raise error  # KeyboardInterrupt / SystemExit after the files are safe
     return RunOutcome(run_dir, results, report_path, summary, error)
+
+
+def _progress_with_iterations(
+    progress: Callable[[int, int, float], None], n_steps: int, recorder: ResultsRecorder
+) -> Callable[[int], None]:
+    """``progress(step, n_steps, mean iterations so far)`` after every step."""
+    total = 0
+
+    def report(k: int) -> None:
+        nonlocal total
+        total += int(recorder.iterations[k])
+        progress(k, n_steps, total / k)
+
+    return report
 
 
 def _scheme(scenario: Scenario, vehicle, bridge, interface, speed=None):

@@ -71,19 +71,22 @@ def run_cmd(
             data.setdefault(section, {}).update(values)
         loaded = parse_scenario(data, f"{scenario} (with command-line overrides)")
     bar = None
-    if not quiet and sys.stderr.isatty():
-        from tqdm import tqdm
+    show = not quiet and sys.stderr.isatty()
 
-        bar = tqdm(total=0, unit="step", file=sys.stderr, dynamic_ncols=True)
-
-    def progress(k: int, n: int) -> None:
-        if bar is None:
+    def progress(k: int, n: int, mean_iterations: float) -> None:
+        nonlocal bar
+        if not show:
             return
-        if bar.total != n:
-            bar.total = n
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n, unit="step", file=sys.stderr, dynamic_ncols=True)
         if k % 50 == 0 or k == n:
             bar.update(k - bar.n)
-            bar.set_postfix_str(f"t={k * loaded.integrator.dt:.3f} s", refresh=False)
+            bar.set_postfix_str(
+                f"t={k * loaded.integrator.dt:.3f} s, iterations {mean_iterations:.2f}",
+                refresh=False,
+            )
 
     text = scenario.read_text()
     use_ros = loaded.output.mcap if ros is None else ros
