@@ -185,38 +185,53 @@ class SimulationNode:
         rtf = self.config.real_time_factor
         wall0 = time.monotonic()
         last_t = None
-        for sample in self.source:
-            if last_t is not None and not sample.t > last_t:
-                msg = f"source time went from {last_t!r} to {sample.t!r} s: must increase"
-                raise RosGraphError(msg)
-            last_t = sample.t
-            if rtf is not None:
-                delay = wall0 + sample.t / rtf - time.monotonic()
-                if delay > 0.0:
-                    time.sleep(delay)
-            t_ns = messages.to_ns(sample.t)
-            self._clock.publish(messages.clock(t_ns))
-            counts[CLOCK_TOPIC] += 1
-            for name, stream in self._points.items():
-                try:
-                    acc = sample.points[name]
-                except KeyError:
-                    msg = f"sample at t = {sample.t} s lacks observation point {name!r}"
-                    raise RosGraphError(msg) from None
-                self._publish_imu(stream, sample.t, acc, counts)
-            if sample.car_bodies is not None:
-                for k, stream in self._cars.items():
-                    self._publish_imu(stream, sample.t, sample.car_bodies[k], counts)
-            if self._diag is not None and sample.diagnostics is not None:
-                self._diag.publish(messages.diagnostics(t_ns, sample.diagnostics))
-                counts[DIAGNOSTICS_TOPIC] += 1
-            summary.steps += 1
-            summary.sim_time_s = sample.t
+        try:
+            for sample in self.source:
+                if last_t is not None and not sample.t > last_t:
+                    msg = f"source time went from {last_t!r} to {sample.t!r} s: must increase"
+                    raise RosGraphError(msg)
+                last_t = sample.t
+                if rtf is not None:
+                    delay = wall0 + sample.t / rtf - time.monotonic()
+                    if delay > 0.0:
+                        time.sleep(delay)
+                t_ns = messages.to_ns(sample.t)
+                self._clock.publish(messages.clock(t_ns))
+                counts[CLOCK_TOPIC] += 1
+                for name, stream in self._points.items():
+                    try:
+                        acc = sample.points[name]
+                    except KeyError:
+                        msg = f"sample at t = {sample.t} s lacks observation point {name!r}"
+                        raise RosGraphError(msg) from None
+                    self._publish_imu(stream, sample.t, acc, counts)
+                if sample.car_bodies is not None:
+                    for k, stream in self._cars.items():
+                        self._publish_imu(stream, sample.t, sample.car_bodies[k], counts)
+                if self._diag is not None and sample.diagnostics is not None:
+                    self._diag.publish(messages.diagnostics(t_ns, sample.diagnostics))
+                    counts[DIAGNOSTICS_TOPIC] += 1
+                summary.steps += 1
+                summary.sim_time_s = sample.t
+        except BaseException:
+            # a crash or SIGINT/SIGTERM of the run: hand over what was published so far, so the
+            # recording holds it, then fail
+            self._settle_after_failure()
+            raise
         self.wait_for_acknowledgements()
         summary.wall_time_s = time.monotonic() - wall0
         logger.info("published %d messages in %d steps (%.2f s wall)",
                     summary.total_messages, summary.steps, summary.wall_time_s)
         return summary
+
+    def _settle_after_failure(self) -> None:
+        timeout = Duration(nanoseconds=int(min(self.config.ack_timeout_s, 10.0) * 1e9))
+        try:
+            for topic, pub in self.publishers.items():
+                if not pub.wait_for_all_acked(timeout):
+                    logger.warning("%s: messages not acknowledged after the failure", topic)
+        except BaseException as exc:  # a second signal: give up waiting, keep the first error
+            logger.warning("stopped waiting for acknowledgements: %r", exc)
 
     def wait_for_acknowledgements(self) -> None:
         """Block until every subscriber acknowledged every message (RELIABLE delivery).

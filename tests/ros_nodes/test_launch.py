@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import functools
+import os
+import signal
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -31,6 +34,43 @@ class CrashingSource(SineSource):
             if i == self.crash_after:
                 raise RuntimeError("solver diverged")
             yield sample
+
+
+class SelfInterruptingSource(SineSource):
+    """Sends SIGINT to its own process (the simulation child) before sample ``interrupt_at``."""
+
+    def __init__(self, interrupt_at: int, **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        self.interrupt_at = interrupt_at
+
+    def __iter__(self) -> Iterator[Sample]:
+        for i, sample in enumerate(super().__iter__()):
+            if i == self.interrupt_at:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(5.0)  # the KeyboardInterrupt arrives here at the latest
+            yield sample
+
+
+def _summary_counts(path: Path) -> dict[str, int]:
+    """Messages per topic from the MCAP summary (asserted present: the file was closed)."""
+    from mcap.reader import make_reader
+
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None, f"{path}: no summary, the file was not closed"
+    assert summary.statistics is not None
+    return {summary.channels[cid].topic: n
+            for cid, n in summary.statistics.channel_message_counts.items()}
+
+
+def _stamps_per_topic(path: Path) -> dict[str, list[int]]:
+    """Publish times (= header stamps, or Clock value) per topic, scanning every message."""
+    from ros_nodes.reader import iter_raw
+
+    out: dict[str, list[int]] = {}
+    for m in iter_raw(path):
+        out.setdefault(m.topic, []).append(m.publish_time_ns)
+    return out
 
 
 def test_recorded_accelerations_equal_source_and_clock_is_simulated_time(
@@ -78,18 +118,40 @@ def test_recorded_accelerations_equal_source_and_clock_is_simulated_time(
 def test_simulation_crash_leaves_closed_mcap(tmp_path: Path) -> None:
     from ros_nodes.errors import LaunchError
     from ros_nodes.launch import run_with_ros
-    from ros_nodes.reader import read_imu
 
     crash_after = 400
     factory = functools.partial(CrashingSource, crash_after, components=COMPONENTS, dt=DT,
-                                n_steps=N)
+                                n_steps=N, diagnostics=True)
     path = tmp_path / "crash.mcap"
     with pytest.raises(LaunchError, match=r"simulation process exited with code 1; .*crash\.mcap"):
         run_with_ros(factory, path)
-    series = read_imu(path)  # summary present, file closed
-    stamps = series["/bridge/point_1/imu"].stamp_ns
-    assert len(stamps) <= crash_after
-    np.testing.assert_array_equal(stamps, [round((i + 1) * DT * 1e9) for i in range(len(stamps))])
+    # the node waits for the acknowledgements of what it published before failing: the closed
+    # file holds exactly the samples before the crash, on every topic
+    counts = _summary_counts(path)
+    assert counts == dict.fromkeys(
+        ["/clock", "/bridge/point_1/imu", "/bridge/point_2/imu", "/diagnostics"], crash_after)
+    expected = [round((i + 1) * DT * 1e9) for i in range(crash_after)]
+    assert _stamps_per_topic(path) == dict.fromkeys(counts, expected)
+
+
+def test_sigint_to_simulation_process_leaves_closed_mcap(tmp_path: Path) -> None:
+    from ros_nodes.errors import LaunchError
+    from ros_nodes.launch import run_with_ros
+
+    interrupt_at = 300
+    factory = functools.partial(SelfInterruptingSource, interrupt_at, components=COMPONENTS,
+                                dt=DT, n_steps=N)
+    path = tmp_path / "sigint.mcap"
+    with pytest.raises(LaunchError, match=r"simulation process exited with code 1; .*sigint"):
+        run_with_ros(factory, path)
+    counts = _summary_counts(path)
+    stamps = _stamps_per_topic(path)
+    assert set(counts) == {"/clock", "/bridge/point_1/imu", "/bridge/point_2/imu"}
+    for topic, n in counts.items():
+        # every sample before the signal was published and acknowledged; nothing after the
+        # sample being published when it arrived
+        assert interrupt_at <= n <= interrupt_at + 1, topic
+        assert stamps[topic] == [round((i + 1) * DT * 1e9) for i in range(n)], topic
 
 
 def test_existing_run_file_is_refused(tmp_path: Path) -> None:

@@ -126,12 +126,15 @@ def test_n_messages_recorded_exactly_in_order_identical(tmp_path: Path, ros_doma
     assert "MSG: std_msgs/Header" in decoded[0].schema.data.decode()
 
 
-def test_sigint_mid_run_leaves_readable_file_with_all_received(
-    tmp_path: Path, ros_domain: int
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_mid_run_leaves_readable_file_with_all_received(
+    tmp_path: Path, ros_domain: int, signum: signal.Signals
 ) -> None:
+    from mcap.reader import make_reader
+
     from ros_nodes.reader import read_imu, read_topics
 
-    path = tmp_path / "sigint.mcap"
+    path = tmp_path / "stopped.mcap"
     rec = _start_recorder(path, f"{IMU_TOPIC}:sensor_msgs/msg/Imu")
     pub = _Publisher()
     acked = 200
@@ -140,7 +143,7 @@ def test_sigint_mid_run_leaves_readable_file_with_all_received(
         for i in range(acked):
             pub.publish(i)
         pub.wait_acked(clock=False)  # these 200 are received by the recorder's reader
-        rec.send_signal(signal.SIGINT)  # stop while messages keep coming
+        rec.send_signal(signum)  # stop while messages keep coming
         i = acked
         while rec.poll() is None and i < 5000:
             pub.publish(i)
@@ -149,6 +152,9 @@ def test_sigint_mid_run_leaves_readable_file_with_all_received(
     finally:
         pub.close()
     assert rec.returncode == 0
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None  # closed: summary written
     topics = {t.topic: t for t in read_topics(path)}
     got = read_imu(path)[IMU_TOPIC]
     assert topics[IMU_TOPIC].message_count == len(got.stamp_ns) >= acked
