@@ -4,7 +4,8 @@
   protocol as :class:`cosim.vehicle.FmuForceVehicle`.
 - :class:`MappedDisplacementVehicle`: port kind b (rail motion in, contact forces out).
 
-Step sensitivities for the interface Newton come from ``fmi2GetDirectionalDerivative`` when
+FMI 2.0 and FMI 3.0 Co-Simulation FMUs alike (:func:`cosim.fmu.mapped.open_slave`).
+Step sensitivities for the interface Newton come from the FMU's directional derivatives when
 the mapping says the FMU returns the contract's step-ahead derivatives, otherwise from finite
 differences by rollback (one extra step per wheel, once per step size: the model is assumed
 linear, which the implicit scheme's convergence check then confirms or refutes).
@@ -18,12 +19,11 @@ from typing import Any
 
 import numpy as np
 from fmpy import read_model_description
-from fmpy.fmi2 import fmi2FMUstate
 from numpy.typing import NDArray
 
 from cosim.coupling.sides import Wheels
 from cosim.fmu.errors import FmuError
-from cosim.fmu.mapped import MappedSlave
+from cosim.fmu.mapped import MappedSlave, open_slave
 from cosim.fmu.mapping import ResolvedMapping, load_mapping, resolve_mapping
 
 __all__ = [
@@ -54,7 +54,7 @@ class _MappedVehicle:
             rails=np.where(self._geometry("y") > 0.0, 0, 1).astype(np.int64),
             static_loads=self._static_loads(),
         )
-        self._slot: fmi2FMUstate | None = None
+        self._slot: Any = None  # the FMU's state slot (fmi2FMUstate / fmi3FMUState)
         self._values = slave.get_outputs()  # at the end of initialisation (t = 0)
         self._sensitivity: dict[tuple[float, float], NDArray] = {}
         self._check_geometry()
@@ -128,7 +128,7 @@ class _MappedVehicle:
         if not self.can_rollback:
             msg = (
                 f"{self.slave.path}: finite-difference sensitivities need rollback "
-                "(canGetAndSetFMUstate is false)"
+                f"({self.slave.capabilities.names[0]} is false)"
             )
             raise FmuError(msg)
         state = self.slave.save_state()
@@ -264,7 +264,7 @@ def open_mapped_vehicle(
         params[mapping.integrator.substeps] = substeps
     params.update(parameters)
     cls = _ADAPTERS[mapping.port]
-    slave = MappedSlave(fmu, mapping, cls._inputs, cls._outputs, params)
+    slave = open_slave(fmu, mapping, cls._inputs, cls._outputs, params)
     try:
         return cls(slave)
     except BaseException:

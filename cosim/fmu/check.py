@@ -1,12 +1,12 @@
 """``cosim check-fmu``'s library side: can this vehicle FMU run in the master, and how?
 
 :func:`check_fmu` gathers every problem it can find instead of stopping at the first:
-the file (zip, ``modelDescription.xml``), fmpy's validation, the FMI version, co-simulation
-support, a binary for this platform, the optional capabilities, the mapping (every role
-mapped, each variable present with the right causality and unit), then a smoke run on rigid
-track: standing still (the contact forces must sum to the vehicle's weight, the sum of its
-static wheel loads, within 0.1 % at every step) and one second rolling on smooth track (every
-output finite). The report says which schemes the FMU supports and why.
+the file (zip, ``modelDescription.xml``), fmpy's validation, the FMI version (2.0 or 3.0),
+co-simulation support, a binary for this platform, the optional capabilities, the mapping
+(every role mapped, each variable present with the right causality and unit), then a smoke
+run on rigid track: standing still (the contact forces must sum to the vehicle's weight, the
+sum of its static wheel loads, within 0.1 % at every step) and one second rolling on smooth
+track (every output finite). The report says which schemes the FMU supports and why.
 
 Exit codes: 0 usable with every scheme, 1 usable with limits (explicit only, or warnings),
 2 unusable.
@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.errors import CosimError
+from cosim.fmu.capabilities import Capabilities, capabilities
 from cosim.fmu.errors import MappingError
 
 __all__ = ["CheckReport", "Finding", "check_fmu"]
@@ -56,6 +57,8 @@ class CheckReport:
     model_name: str | None = None
     port: str | None = None
     capabilities: dict[str, bool] = field(default_factory=dict)
+    """Capability attribute (named as in the FMU's FMI version) -> offered."""
+    fmi_major: str = "2"
     findings: list[Finding] = field(default_factory=list)
     schemes: dict[str, str] = field(default_factory=dict)
     """Scheme -> "yes: why" or "no: why"."""
@@ -163,10 +166,10 @@ def _model_problems(path: Path, report: CheckReport) -> Any:
         report.add("error", f"{path.name}: modelDescription.xml cannot be read: {exc}")
         return None
     report.fmi_version, report.model_name = md.fmiVersion, md.modelName
-    if md.fmiVersion.startswith("3."):
-        report.add("error", f"{path.name}: FMI {md.fmiVersion}: only FMI 2.0 runs in this master")
-    elif md.fmiVersion != "2.0":
-        report.add("error", f"{path.name}: FMI {md.fmiVersion} is not supported (FMI 2.0 is)")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        report.add(
+            "error", f"{path.name}: FMI {md.fmiVersion} is not supported (FMI 2.0 and 3.0 are)"
+        )
     cs = md.coSimulation
     if cs is None:
         kinds = "model exchange only" if md.modelExchange is not None else "no interface type"
@@ -176,11 +179,9 @@ def _model_problems(path: Path, report: CheckReport) -> Any:
     if fmpy.platform not in platforms:
         have = ", ".join(platforms) or "none"
         report.add("error", f"{path.name}: no binary for {fmpy.platform} (binaries: {have})")
-    report.capabilities = {
-        "canGetAndSetFMUstate": bool(cs.canGetAndSetFMUstate),
-        "canSerializeFMUstate": bool(cs.canSerializeFMUstate),
-        "providesDirectionalDerivative": bool(cs.providesDirectionalDerivative),
-    }
+    caps = capabilities(path, md)
+    report.capabilities = caps.as_dict()
+    report.fmi_major = caps.fmi_major
     return md
 
 
@@ -212,26 +213,28 @@ def _resolve(path: Path, md: Any, mapping_path: Path | None, report: CheckReport
 
 
 def _schemes(report: CheckReport, step_ahead: bool) -> None:
-    caps = report.capabilities
+    caps = Capabilities(report.fmi_major, *report.capabilities.values())
+    rollback = caps.names[0]
     explicit = "yes: explicit, needs no rollback"
     report.schemes = {"jacobi": explicit, "gauss-seidel": explicit}
-    if caps.get("canGetAndSetFMUstate"):
-        implicit = "yes: repeats steps with fmi2GetFMUstate / fmi2SetFMUstate"
+    if caps.can_rollback:
+        get, set_ = caps.function("fmi2GetFMUstate"), caps.function("fmi2SetFMUstate")
+        implicit = f"yes: repeats steps with {get} / {set_}"
         for name in ("constant", "aitken", "iqn-ils"):
             report.schemes[f"implicit/{name}"] = implicit
         how = (
             "step-ahead directional derivatives (mapping: derivatives.step_ahead)"
-            if step_ahead and caps.get("providesDirectionalDerivative")
+            if step_ahead and caps.directional_derivatives
             else "finite differences through rollback (one extra step per wheel and step size)"
         )
         report.schemes["implicit/newton"] = f"yes: step sensitivities by {how}"
     else:
-        no = "no: canGetAndSetFMUstate is false (a step cannot be repeated)"
+        no = f"no: {rollback} is false (a step cannot be repeated)"
         for name in ("constant", "aitken", "iqn-ils", "newton"):
             report.schemes[f"implicit/{name}"] = no
         report.add("limit", f"{report.fmu}: no rollback: explicit coupling only")
-    if caps.get("canSerializeFMUstate"):
-        report.add("info", f"{report.fmu}: checkpoints to disk possible (canSerializeFMUstate)")
+    if caps.can_serialize:
+        report.add("info", f"{report.fmu}: checkpoints to disk possible ({caps.names[1]})")
 
 
 def _smoke(path: Path, resolved: Any, parameters: dict[str, float], report: CheckReport) -> None:

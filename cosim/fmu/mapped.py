@@ -1,5 +1,8 @@
 """Hot-loop wrapper of any FMI 2.0 Co-Simulation vehicle FMU through a resolved mapping.
 
+FMI 3.0 Co-Simulation FMUs have their own subclass (:mod:`cosim.fmu.mapped3`);
+:func:`open_slave` picks the one for the FMU's ``fmiVersion``.
+
 Like :class:`~cosim.fmu.slave.VehicleSlave`, but the variables come from a mapping file
 (:mod:`cosim.fmu.mapping`) instead of the contract's names: value references are resolved
 once, inputs and outputs live in preallocated ctypes buffers, unit factors are applied on the
@@ -31,10 +34,11 @@ from fmpy.fmi2 import (
 )
 from numpy.typing import NDArray
 
+from cosim.fmu.capabilities import capabilities
 from cosim.fmu.errors import FmuCallError, FmuError
 from cosim.fmu.mapping import Port, ResolvedMapping
 
-__all__ = ["FmuOutputError", "MappedSlave"]
+__all__ = ["FmuOutputError", "MappedSlave", "open_slave"]
 
 log = logging.getLogger(__name__)
 
@@ -87,24 +91,7 @@ class MappedSlave:
         *,
         start_time: float = 0.0,
     ) -> None:
-        self.path = Path(fmu_path)
-        self.mapping = mapping
-        self.instance = self.path.name
-        self.messages: deque[str] = deque(maxlen=20)
-        self.md = read_model_description(str(self.path))
-        cs = self.md.coSimulation
-        if self.md.fmiVersion != "2.0" or cs is None:
-            msg = f"{self.path}: not an FMI 2.0 Co-Simulation FMU (fmiVersion {self.md.fmiVersion})"
-            raise FmuError(msg)
-        self.can_rollback = bool(cs.canGetAndSetFMUstate)
-        self.has_derivatives = bool(cs.providesDirectionalDerivative)
-        self._vars = {v.name: v for v in self.md.modelVariables}
-        self._in = _Buffer([mapping.ports[r] for r in inputs])
-        self._out = _Buffer([mapping.ports[r] for r in outputs if r in mapping.ports])
-        self.output_roles = [r for r in outputs if r in mapping.ports]
-        self._seed = (ctypes.c_double * max(self._in.n, 1))()
-        self._dd = (ctypes.c_double * max(self._out.n, 1))()
-        self._unzip = extract(str(self.path))
+        cs = self._describe(fmu_path, mapping, inputs, outputs, "2.0")
         self._callbacks = self._make_callbacks()
         self._fmu = FMU2Slave(
             guid=self.md.guid,
@@ -112,7 +99,6 @@ class MappedSlave:
             modelIdentifier=cs.modelIdentifier,
             instanceName=self.instance,
         )
-        self._c: Any = None
         try:
             self._fmu.instantiate(callbacks=self._callbacks)
         except Exception as exc:
@@ -149,6 +135,38 @@ class MappedSlave:
             raise
 
     # ------------------------------------------------------------------ plumbing
+
+    def _describe(
+        self,
+        fmu_path: Path | str,
+        mapping: ResolvedMapping,
+        inputs: Sequence[str],
+        outputs: Sequence[str],
+        version: str,
+    ) -> Any:
+        """The version-independent part of construction; the ``<CoSimulation>`` element."""
+        self.path = Path(fmu_path)
+        self.mapping = mapping
+        self.instance = self.path.name
+        self.messages: deque[str] = deque(maxlen=20)
+        self.md = read_model_description(str(self.path))
+        cs = self.md.coSimulation
+        if self.md.fmiVersion != version or cs is None:
+            msg = (
+                f"{self.path}: not an FMI {version} Co-Simulation FMU "
+                f"(fmiVersion {self.md.fmiVersion})"
+            )
+            raise FmuError(msg)
+        self.capabilities = capabilities(self.path, self.md)
+        self.can_rollback = self.capabilities.can_rollback
+        self.has_derivatives = self.capabilities.directional_derivatives
+        self._vars = {v.name: v for v in self.md.modelVariables}
+        self._in = _Buffer([mapping.ports[r] for r in inputs])
+        self._out = _Buffer([mapping.ports[r] for r in outputs if r in mapping.ports])
+        self.output_roles = [r for r in outputs if r in mapping.ports]
+        self._c: Any = None
+        self._unzip = extract(str(self.path))
+        return cs
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         def logger(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
@@ -246,6 +264,10 @@ class MappedSlave:
         status = self._get_real(self._c, self._out.vr, self._out.n, self._out.buf)
         if status > 1:
             self._check(status, "fmi2GetReal")
+        return self._checked_outputs()
+
+    def _checked_outputs(self) -> NDArray[np.float64]:
+        """The output buffer in SI (a new array); FmuOutputError naming a non-finite one."""
         values = self._out.array * self._out.scale
         if not np.all(np.isfinite(values)):
             bad = int(np.flatnonzero(~np.isfinite(values))[0])
@@ -264,10 +286,10 @@ class MappedSlave:
 
     def _need_state(self) -> None:
         if not self.can_rollback:
-            msg = f"{self.path}: canGetAndSetFMUstate is false (no rollback)"
+            msg = f"{self.path}: {self.capabilities.names[0]} is false (no rollback)"
             raise FmuError(msg)
 
-    def save_state(self) -> fmi2FMUstate:
+    def save_state(self) -> Any:
         self._need_state()
         state = fmi2FMUstate()
         self._call("fmi2GetFMUstate", ctypes.byref(state))
@@ -285,7 +307,7 @@ class MappedSlave:
     def directional_derivative(self, out_role: str, in_role: str) -> NDArray[np.float64]:
         """``d out / d in`` in SI from ``fmi2GetDirectionalDerivative`` (one call per column)."""
         if not self.has_derivatives:
-            msg = f"{self.path}: providesDirectionalDerivative is false"
+            msg = f"{self.path}: {self.capabilities.names[2]} is false"
             raise FmuError(msg)
         po, pi = self.mapping.ports[out_role], self.mapping.ports[in_role]
         no, ni = len(po.value_references), len(pi.value_references)
@@ -320,3 +342,19 @@ class MappedSlave:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def open_slave(
+    fmu_path: Path | str,
+    mapping: ResolvedMapping,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    parameters: Mapping[str, float] | None = None,
+) -> MappedSlave:
+    """The mapped slave for the FMU's FMI version (2.0 here, 3.0 in :mod:`cosim.fmu.mapped3`)."""
+    version = read_model_description(str(fmu_path), validate=False).fmiVersion
+    if version.startswith("3."):
+        from cosim.fmu.mapped3 import MappedSlave3
+
+        return MappedSlave3(fmu_path, mapping, inputs, outputs, parameters)
+    return MappedSlave(fmu_path, mapping, inputs, outputs, parameters)

@@ -10,7 +10,8 @@ numbers in the file.
 Two stages, like the scenario: :func:`load_mapping` parses and validates the file alone;
 :func:`resolve_mapping` checks it against the FMU's model description (every variable
 present, with the right causality and a unit that agrees with the declared one) and returns
-value references and factors to SI. Every problem is reported at once in one
+value references and factors to SI. FMI 2.0 and FMI 3.0 model descriptions alike (FMI 3.0:
+scalar ``Float64`` variables, the same causality names). Every problem is reported at once in one
 :class:`~cosim.fmu.errors.MappingError` naming the file, the key and the variable.
 """
 
@@ -324,6 +325,8 @@ def resolve_mapping(
             once, naming the key, the variable and the FMU (``fmu_label``).
     """
     variables = {v.name: v for v in model_description.modelVariables}
+    fmi3 = str(getattr(model_description, "fmiVersion", "")).startswith("3")
+    real = "Float64" if fmi3 else "Real"
     problems: list[tuple[str, str]] = []
     ports: dict[str, Port] = {}
     numbers: dict[str, NDArray[np.float64]] = {}
@@ -369,7 +372,9 @@ def resolve_mapping(
                     (key, f"{name!r} has causality {v.causality!r}, expected {causality!r}")
                 )
             if v.type not in _REAL_TYPES:
-                problems.append((key, f"{name!r} is of type {v.type}, expected Real"))
+                problems.append((key, f"{name!r} is of type {v.type}, expected {real}"))
+            if getattr(v, "dimensions", None):
+                problems.append((key, f"{name!r} is an array: map scalar variables"))
             own = _fmu_unit(v)
             if own is not None:
                 try:

@@ -263,3 +263,68 @@ def test_bad_output_or_failing_step_stops_the_run_and_keeps_results(
     assert re.search(message, str(outcome.error)), str(outcome.error)
     # Steps up to t = 0.1 s were completed and written (t = 0 plus 100 steps).
     assert res["time"].size == 101 and res["status"].startswith("failed at step 101")
+
+
+def test_fmi3_quarter_car_matches_the_independent_ode_and_its_fmi2_twin(
+    pythonfmu_fmus: dict[str, Path], pythonfmu3_fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    # The FMI 3.0 quarter car (pythonfmu3) and the FMI 2.0 one (pythonfmu) share their
+    # dynamics (fmu_models/quarter_car_dynamics.py), names, units and mapping file.
+    runs = {}
+    for version, fmus in (("3.0", pythonfmu3_fmus), ("2.0", pythonfmu_fmus)):
+        data = _scenario(
+            tmp_path,
+            _quarter_car_vehicle(fmus["quarter_car"]),
+            contact={"law": "linear", "stiffness": KC},
+            coupling={"scheme": "implicit", "acceleration": "newton"},
+        )
+        outcome, runs[version] = _run(data, tmp_path / version)
+        assert outcome.error is None
+    res = runs["3.0"]
+    assert res["scheme"] == "implicit"
+    ref = _quarter_car_ode(res["time"])
+    err_mid = _relative_error(res["observation/midspan/displacement"], ref["midspan"])
+    err_wheel = _relative_error(res["contact/wheel_z"][:, 0], ref["wheel_z"])
+    logging.getLogger(__name__).info("FMI 3.0 quarter car: midspan %.3g, hub %.3g",
+                                     err_mid, err_wheel)
+    assert err_mid < 0.01 and err_wheel < 0.01, (err_mid, err_wheel)
+    # Same Python arithmetic behind both FMI versions and the same master: the FMI version
+    # must not change a single bit of the run.
+    for key in ("observation/midspan/displacement", "contact/wheel_z", "contact/force",
+                "coupling/iterations"):
+        np.testing.assert_array_equal(res[key], runs["2.0"][key], err_msg=key)
+
+
+@pytest.mark.parametrize(
+    ("parameter", "message"),
+    [
+        ("nan_after", r"QuarterCar3.fmu: output 'hub.z' = nan at t = 0.1\d* s is not finite"),
+        # pythonfmu3 turns a do_step that returns False into fmi3Discard; the FMU's logged
+        # message follows.
+        ("fail_after", r"QuarterCar3.fmu: fmi3DoStep at t = 0.1 s returned discard \(2\): "
+                       r"doStep at t = 0.1: hub solver diverged"),
+    ],
+)
+def test_fmi3_bad_output_or_failing_step_stops_the_run_and_keeps_results(
+    pythonfmu3_fmus: dict[str, Path], tmp_path: Path, parameter: str, message: str
+) -> None:
+    vehicle = _quarter_car_vehicle(pythonfmu3_fmus["quarter_car"])
+    vehicle["parameters"] = {parameter: 0.1}
+    data = _scenario(tmp_path, vehicle, contact={"law": "linear", "stiffness": KC})
+    outcome, res = _run(data, tmp_path / "run")
+    assert outcome.error is not None
+    assert re.search(message, str(outcome.error)), str(outcome.error)
+    assert res["time"].size == 101 and res["status"].startswith("failed at step 101")
+
+
+def test_fmi3_fmu_without_state_runs_explicitly(
+    pythonfmu3_fmus: dict[str, Path], tmp_path: Path
+) -> None:
+    data = _scenario(
+        tmp_path,
+        _quarter_car_vehicle(pythonfmu3_fmus["quarter_car_no_state"]),
+        contact={"law": "linear", "stiffness": KC},
+    )
+    data["integrator"]["end_time"] = 0.05
+    outcome, res = _run(data, tmp_path / "run")
+    assert outcome.error is None and res["scheme"] == "gauss-seidel"

@@ -3,7 +3,8 @@
 Port kind a of docs/vehicle-fmu-contract.md with names and units unlike ours: input
 ``tyre.Fz`` (kN, compression), outputs ``hub.z`` (mm) and ``hub.vz`` (mm/s) from the static
 equilibrium, ``body.acc`` (m/s2). The force set before a step acts at its end; the step is
-the trapezoidal rule (Newmark gamma = 1/2, beta = 1/4) of
+the trapezoidal rule (Newmark gamma = 1/2, beta = 1/4, ``quarter_car_dynamics.py``, shared
+with the FMI 3.0 model ``quarter_car_fmi3.py``) of
 
     m_hub a_h = k (z_b - z_h) + c (v_b - v_h) + (F - F_static)
     m_body a_b = k (z_h - z_b) + c (v_h - v_b)
@@ -15,6 +16,7 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
+from quarter_car_dynamics import trapezoidal_step
 from units import add_units
 
 _STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
@@ -86,27 +88,7 @@ class QuarterCar(Fmi2Slave):
         if current_time + step_size > self.fail_after + 1e-12:
             self.log(f"doStep at t = {current_time}: hub solver diverged", Fmi2Status.error)
             return False
-        h, k, c = step_size, self.k_susp, self.c_susp
-        mh, mb = self.m_hub, self.m_body
-        f = 1e3 * (self.Fz - self.static_kN())
-        # predictors u* = u + h v + h^2/4 a, v* = v + h/2 a;
-        # then (M + h/2 C + h^2/4 K) a1 = f1 - C v* - K u*
-        uh = self.zh + h * self.vh + h * h / 4 * self.ah
-        ub = self.zb + h * self.vb + h * h / 4 * self.ab
-        wh = self.vh + h / 2 * self.ah
-        wb = self.vb + h / 2 * self.ab
-        s = c * h / 2 + k * h * h / 4
-        a11, a12, a22 = mh + s, -s, mb + s
-        rh = f - c * (wh - wb) - k * (uh - ub)
-        rb = -c * (wb - wh) - k * (ub - uh)
-        det = a11 * a22 - a12 * a12
-        ah1 = (a22 * rh - a12 * rb) / det
-        ab1 = (a11 * rb - a12 * rh) / det
-        self.zh = uh + h * h / 4 * ah1
-        self.zb = ub + h * h / 4 * ab1
-        self.vh = wh + h / 2 * ah1
-        self.vb = wb + h / 2 * ab1
-        self.ah, self.ab = ah1, ab1
+        trapezoidal_step(self, 1e3 * (self.Fz - self.static_kN()), step_size)
         if current_time + step_size > self.nan_after + 1e-12:
             self.broken = 1.0
         return True

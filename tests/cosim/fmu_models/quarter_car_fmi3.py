@@ -1,0 +1,105 @@
+"""The force-driven quarter car of ``quarter_car.py`` as an FMI 3.0 Co-Simulation FMU
+(pythonfmu3), with the same names, units and dynamics (``quarter_car_dynamics.py``).
+
+Units are declared the FMI 3.0 way (``<UnitDefinitions>`` with base units and factors, and
+``unit`` on each ``<Float64>``). ``fail_after`` (s) makes the step fail on purpose.
+"""
+
+import math
+
+from pythonfmu3 import (
+    Float64,
+    Fmi3Causality,
+    Fmi3Initial,
+    Fmi3Slave,
+    Fmi3Status,
+    Fmi3Variability,
+    Unit,
+)
+from quarter_car_dynamics import trapezoidal_step
+
+_STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
+_UNITS = {
+    "kN": {"kg": 1, "m": 1, "s": -2, "factor": 1e3},
+    "mm": {"m": 1, "factor": 1e-3},
+    "mm/s": {"m": 1, "s": -1, "factor": 1e-3},
+    "m/s2": {"m": 1, "s": -2},
+    "kg": {"kg": 1},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "s": {"s": 1},
+}
+
+
+class QuarterCar3(Fmi3Slave):
+    author = "cosim tests"
+    description = "force-driven quarter car, kN / mm, FMI 3.0"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.register_units([Unit(name, **base) for name, base in _UNITS.items()])
+        self.m_body = 38000.0
+        self.m_hub = 2000.0
+        self.k_susp = 1.6e6
+        self.c_susp = 1.0e5
+        self.g = 9.81
+        self.track_offset = 700.0
+        self.nan_after = 1e9
+        self.fail_after = 1e9
+        self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
+        self.broken = 0.0
+        self.Fz = self.static_kN()
+        self.time = 0.0
+        fixed = {"causality": Fmi3Causality.parameter, "variability": Fmi3Variability.fixed}
+        for name, unit in (("m_body", "kg"), ("m_hub", "kg"), ("k_susp", "N/m"),
+                           ("c_susp", "N.s/m"), ("g", "m/s2"), ("track_offset", "mm")):
+            self.register_variable(Float64(name, unit=unit, **fixed))
+        tunable = {"causality": Fmi3Causality.parameter, "variability": Fmi3Variability.tunable}
+        self.register_variable(Float64("nan_after", unit="s", **tunable))
+        self.register_variable(Float64("fail_after", unit="s", **tunable))
+        self.register_variable(
+            Float64("time", causality=Fmi3Causality.independent,
+                    variability=Fmi3Variability.continuous)
+        )
+        self.register_variable(
+            Float64("Fz_static", unit="kN", causality=Fmi3Causality.calculatedParameter,
+                    variability=Fmi3Variability.fixed, initial=Fmi3Initial.calculated,
+                    getter=self.static_kN)
+        )
+        self.register_variable(
+            Float64("tyre.Fz", unit="kN", causality=Fmi3Causality.input,
+                    variability=Fmi3Variability.continuous,
+                    getter=lambda: self.Fz, setter=lambda v: setattr(self, "Fz", v))
+        )
+        out = {"causality": Fmi3Causality.output, "variability": Fmi3Variability.continuous}
+        self.register_variable(Float64("hub.z", unit="mm", getter=self.hub_z_mm, **out))
+        self.register_variable(Float64("hub.vz", unit="mm/s", getter=lambda: 1e3 * self.vh,
+                                       **out))
+        self.register_variable(Float64("body.acc", unit="m/s2", getter=lambda: self.ab, **out))
+
+    def static_kN(self):
+        return (self.m_body + self.m_hub) * self.g / 1e3
+
+    def hub_z_mm(self):
+        return math.nan if self.broken else 1e3 * self.zh
+
+    def exit_initialization_mode(self):
+        self.ah = (1e3 * self.Fz - 1e3 * self.static_kN()) / self.m_hub
+        self.ab = 0.0
+
+    def do_step(self, current_time, step_size):
+        if current_time + step_size > self.fail_after + 1e-12:
+            self.log(f"doStep at t = {current_time}: hub solver diverged", Fmi3Status.error)
+            return False
+        trapezoidal_step(self, 1e3 * (self.Fz - self.static_kN()), step_size)
+        self.time = current_time + step_size
+        if self.time > self.nan_after + 1e-12:
+            self.broken = 1.0
+        return True
+
+    def _get_fmu_state(self):
+        return {name: getattr(self, name) for name in (*_STATE, "time")}
+
+    def _set_fmu_state(self, state):
+        for name, value in state.items():
+            setattr(self, name, value)
