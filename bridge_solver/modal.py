@@ -126,6 +126,20 @@ def compute_modes(
     return ModalBasis(omega, np.ascontiguousarray(phi))
 
 
+def _same(cached: NDArray, cached_bytes: bytes, new: NDArray) -> bool:
+    """``new`` holds the same values as ``cached`` (whose bytes are ``cached_bytes``).
+
+    An array of the cached dtype and shape is compared by its bytes; anything else counts as
+    different (the caller then recomputes, which is always correct).
+    """
+    return (
+        type(new) is np.ndarray
+        and new.dtype == cached.dtype
+        and new.shape == cached.shape
+        and new.tobytes() == cached_bytes
+    )
+
+
 class ModalState(NamedTuple):
     """Snapshot of a :class:`ModalStepper` (private copies)."""
 
@@ -192,8 +206,7 @@ class ModalStepper:
         self._phi_obs = np.where((obs >= 0)[:, None], basis.phi[np.maximum(obs, 0)], 0.0)
         self._state = np.zeros((3, m))
         self._load = np.zeros(m)
-        self._where: tuple[NDArray, NDArray, ContactInterpolation] | None = None
-        self._psi_cache: tuple[NDArray, NDArray, NDArray] | None = None
+        self._psi_cache: tuple[NDArray, bytes, NDArray, bytes, NDArray] | None = None
         self._rows_node: NDArray[np.int64] | None = None
         self._rows = np.zeros((0, 4, m))
         log.info(
@@ -212,13 +225,11 @@ class ModalStepper:
 
     # ------------------------------------------------------------------ contacts
     def _contacts(self, x: NDArray, rail: NDArray) -> tuple[ContactInterpolation, NDArray]:
-        """Weights and the (n, 4, m) mode rows of the contacts' elements (cached per contact)."""
-        c = self._where
-        if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
-            where = c[2]
-        else:
-            where = self._rails.locate_checked(x, rail)
-            self._where = (x.copy(), rail.copy(), where)
+        """Weights and the (n, 4, m) mode rows of the contacts' elements (cached per contact).
+
+        ``x``, ``rail`` must have passed ``RailInterpolator.check``.
+        """
+        where = self._rails.locate_checked(x, rail)
         node = where.node
         if self._rows_node is None or self._rows_node.shape != node.shape:
             self._rows = self._blocks[node]
@@ -235,15 +246,18 @@ class ModalStepper:
 
         Within a coupled step the master asks for loads, responses and the flexibility at the
         same positions several times; computing psi once per position set makes each of
-        those a single small product.
+        those a single small product. The positions are compared by their bytes (a few
+        hundred bytes: far cheaper than ``np.array_equal``); anything else is a cache miss
+        and goes through the full check.
         """
         c = self._psi_cache
-        if c is not None and np.array_equal(c[0], x) and np.array_equal(c[1], rail):
-            return c[2]
+        if c is not None and _same(c[0], c[1], x) and _same(c[2], c[3], rail):
+            return c[4]
         x, rail = self._rails.check(x, rail)
         where, rows = self._contacts(x, rail)
         psi = np.einsum("ckm,ck->cm", rows, where.weights)
-        self._psi_cache = (x.copy(), rail.copy(), psi)
+        x, rail = x.copy(), rail.copy()
+        self._psi_cache = (x, x.tobytes(), rail, rail.tobytes(), psi)
         return psi
 
     def modal_load(self, x: NDArray, rail: NDArray, force: NDArray) -> NDArray[np.float64]:

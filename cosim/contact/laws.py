@@ -22,6 +22,7 @@ with the wheel radius ``R`` in m.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Protocol
 
 import numpy as np
@@ -47,7 +48,8 @@ def _positive(name: str, value: ArrayLike) -> NDArray[np.float64]:
 
 def _penetration(delta: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(delta, dtype=float)
-    if not np.all(np.isfinite(arr)):
+    # a sum is finite iff every term is (short of overflow, which the full test then clears)
+    if not math.isfinite(float(arr.sum())) and not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr.ravel()))
         msg = f"penetration delta is not finite at wheel index(es) {bad.tolist()}"
         raise ContactError(msg)
@@ -55,6 +57,8 @@ def _penetration(delta: ArrayLike) -> NDArray[np.float64]:
 
 
 def _check_shapes(per_wheel: NDArray[np.float64], delta: NDArray[np.float64]) -> None:
+    if per_wheel.shape == delta.shape or per_wheel.ndim == 0:
+        return
     try:
         np.broadcast_shapes(per_wheel.shape, delta.shape)
     except ValueError:

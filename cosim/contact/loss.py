@@ -15,6 +15,7 @@ called end at the last recorded time.
 from __future__ import annotations
 
 import logging
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -55,6 +56,7 @@ class ContactLossRecorder:
         self._open_since = np.full(n, np.nan)
         self._open_gap = np.zeros(n)
         self._last_time: float | None = None
+        self._n_open = 0
         self._finished = False
 
     @property
@@ -79,6 +81,41 @@ class ContactLossRecorder:
             raise ContactError(msg)
         f = np.asarray(forces, dtype=float)
         d = np.asarray(penetration, dtype=float)
+        shape = self.static_loads.shape
+        # Cheap tests every step (shapes, one finite sum, the smallest force); the full
+        # validation, which names the wheels at fault, only when one of them fails.
+        if (
+            f.shape != shape
+            or d.shape != shape
+            or not math.isfinite(float(f.sum()) + float(d.sum()))
+            or (f.size > 0 and f.min() < 0.0)
+        ):
+            self._validate(time, f, d)
+        if self._last_time is not None and not time > self._last_time:
+            msg = f"contact-loss recorder: time {time} does not increase (last {self._last_time})"
+            raise ContactError(msg)
+        self._last_time = float(time)
+
+        ratio = self.load_reduction(f)
+        larger = ratio > self.max_load_reduction
+        np.copyto(self.max_load_reduction, ratio, where=larger)
+        np.copyto(self.time_of_max_load_reduction, time, where=larger)
+
+        lost = f <= 0.0
+        if self._n_open == 0 and not lost.any():
+            return  # no wheel has lost contact, none is regaining it
+        is_open = ~np.isnan(self._open_since)
+        starting = lost & ~is_open
+        self._open_since[starting] = time
+        self._open_gap[starting] = 0.0
+        now_open = lost
+        self._open_gap[now_open] = np.maximum(self._open_gap[now_open], -d[now_open])
+        for w in np.flatnonzero(is_open & ~lost):
+            self._close(int(w), float(time))
+        self._n_open = int(np.count_nonzero(lost))
+
+    def _validate(self, time: float, f: NDArray[np.float64], d: NDArray[np.float64]) -> None:
+        """Raise ContactError naming the wheels with wrong shapes, non-finite or negative values."""
         where = f"contact-loss recorder at t = {time}"
         for name, arr in (("forces", f), ("penetration", d)):
             if arr.shape != self.static_loads.shape:
@@ -91,25 +128,6 @@ class ContactLossRecorder:
         if np.any(f < 0.0):
             msg = f"{where}: negative contact force at wheels {np.flatnonzero(f < 0.0).tolist()}"
             raise ContactError(msg)
-        if self._last_time is not None and not time > self._last_time:
-            msg = f"contact-loss recorder: time {time} does not increase (last {self._last_time})"
-            raise ContactError(msg)
-        self._last_time = float(time)
-
-        ratio = self.load_reduction(f)
-        larger = ratio > self.max_load_reduction
-        self.max_load_reduction[larger] = ratio[larger]
-        self.time_of_max_load_reduction[larger] = time
-
-        lost = f <= 0.0
-        is_open = ~np.isnan(self._open_since)
-        starting = lost & ~is_open
-        self._open_since[starting] = time
-        self._open_gap[starting] = 0.0
-        now_open = lost
-        self._open_gap[now_open] = np.maximum(self._open_gap[now_open], -d[now_open])
-        for w in np.flatnonzero(is_open & ~lost):
-            self._close(int(w), float(time))
 
     def finish(self) -> list[ContactLossEvent]:
         """Close the events still open at the last recorded time; return all events by time."""

@@ -30,6 +30,6 @@ class AbsRelMeasure:
             self.norm, self.worst = 0.0, -1
             return True
         scaled = change / (self.abs_tol + self.rel_tol * np.abs(new))
-        self.worst = int(np.argmax(scaled))
+        self.worst = int(scaled.argmax())
         self.norm = float(change[self.worst])
         return bool(scaled[self.worst] <= 1.0)

@@ -46,6 +46,7 @@ class InterfaceFlexibility:
         self.active = np.zeros(0, dtype=np.int64)
         self.g_rail = np.zeros((0, 0))
         self._key: bytes | None = None
+        self._active_key: bytes | None = None
         self._set_coupling(self.active)
 
     def set_step(self, active: NDArray, g_rail: NDArray) -> None:
@@ -55,6 +56,17 @@ class InterfaceFlexibility:
         self._set_coupling(active)
 
     def _set_coupling(self, active: NDArray) -> None:
+        active_key = active.tobytes()
+        if active_key != self._active_key:
+            # The wheels on the bridge change only every few steps: the coupled groups and
+            # where the active wheels sit among them are kept until they do.
+            self._active_key = active_key
+            self._set_groups(active)
+        if self._c.size:
+            self._Gc = self._Sc.copy()
+            self._Gc.reshape(-1)[self._active_flat] += self.g_rail.ravel()
+
+    def _set_groups(self, active: NDArray) -> None:
         coupled = np.unique(self.group_of[active]) if active.size else np.zeros(0, np.int64)
         key = coupled.tobytes()
         if key != self._key:
@@ -70,10 +82,11 @@ class InterfaceFlexibility:
             if self._uniform and self._free_groups.size:
                 self._free_idx = np.stack([self.groups[g] for g in self._free_groups])
                 self._free_blocks = self._blocks[self._free_groups]
+                self._free_eye = np.eye(self._free_idx.shape[1])
         if self._c.size:
+            # flat indices of the (active, active) entries of the coupled block
             pos = np.searchsorted(self._c, active)
-            self._Gc = self._Sc.copy()
-            self._Gc[np.ix_(pos, pos)] += self.g_rail
+            self._active_flat = (pos[:, None] * self._c.size + pos[None, :]).ravel()
 
     def matvec(self, x: NDArray) -> NDArray:
         y = self.S @ x
@@ -87,14 +100,14 @@ class InterfaceFlexibility:
         c = self._c
         if c.size:
             A = tangent[c, None] * self._Gc
-            A[np.diag_indices_from(A)] += 1.0
+            A.reshape(-1)[:: c.size + 1] += 1.0  # the diagonal (A is a new C-ordered array)
             out[c] = np.linalg.solve(A, rhs[c])
         free = self._free_groups
         if free.size:
             if self._uniform:
                 idx = self._free_idx
                 A = tangent[idx][:, :, None] * self._free_blocks
-                A += np.eye(idx.shape[1])
+                A += self._free_eye
                 out[idx] = np.linalg.solve(A, rhs[idx][:, :, None])[:, :, 0]
             else:
                 for g in free:

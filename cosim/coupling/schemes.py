@@ -15,6 +15,7 @@ that both sides have used, with the iteration count and final residual.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,20 +59,39 @@ class _Scheme:
         self.rails = interface.wheels.rails
         self._w_rail = np.zeros(interface.wheels.n)
 
-    def _bridge_step(self, x: NDArray, active: NDArray, forces: NDArray) -> NDArray:
+    def _contacts(self, x: NDArray, active: NDArray) -> tuple[NDArray, NDArray]:
+        """Positions and rails of the active wheels: made once per step and handed to every
+        bridge call of the step, so the bridge sees the same contacts each time."""
+        return x[active], self.rails[active]
+
+    def _bridge_step(
+        self,
+        x: NDArray,
+        active: NDArray,
+        forces: NDArray,
+        contacts: tuple[NDArray, NDArray] | None = None,
+    ) -> NDArray:
         """Step the bridge with the active contacts; rail displacement under every wheel."""
-        self.bridge.step(x[active], self.rails[active], -forces[active])
+        xa, ra = self._contacts(x, active) if contacts is None else contacts
+        self.bridge.step(xa, ra, -forces[active])
         w_rail = self._w_rail.copy()
         if active.size:
-            w_rail[active] = self.bridge.rail_response(x[active], self.rails[active])[0]
+            w_rail[active] = self.bridge.rail_response(xa, ra)[0]
         return w_rail
 
     def _evaluate(
-        self, time: float, dt: float, x: NDArray, active: NDArray, r: NDArray, forces: NDArray
+        self,
+        time: float,
+        dt: float,
+        x: NDArray,
+        active: NDArray,
+        r: NDArray,
+        forces: NDArray,
+        contacts: tuple[NDArray, NDArray] | None = None,
     ):
         """Step both sides with ``forces``; return penetration, wheel and rail motion."""
         self.vehicle.step(time, dt, forces)
-        w_rail = self._bridge_step(x, active, forces)
+        w_rail = self._bridge_step(x, active, forces, contacts)
         z, vz = self.vehicle.wheel_motion()
         delta = self.interface.penetration(z, w_rail, r)
         self._check_finite(delta, time + dt)
@@ -79,7 +99,8 @@ class _Scheme:
 
     @staticmethod
     def _check_finite(delta: NDArray, time: float) -> None:
-        if not np.all(np.isfinite(delta)):
+        # a sum is finite iff every term is (short of overflow): one scalar test per step
+        if not math.isfinite(float(delta.sum())) and not np.all(np.isfinite(delta)):
             bad = int(np.flatnonzero(~np.isfinite(delta))[0])
             raise CouplingError(
                 f"non-finite wheel or rail displacement at t = {time:.6f} s, wheel {bad + 1}"
@@ -124,15 +145,14 @@ class ImplicitScheme(_Scheme):
         self, step: int, time: float, dt: float, x: NDArray, r: NDArray, guess: NDArray
     ) -> StepResult:
         active = self.interface.on_bridge(x)
+        contacts = self._contacts(x, active)
         vehicle_state = self.vehicle.save_state()
         bridge_state = self.bridge.save_state()
         flexibility = None
         if self._newton:
             flexibility = self._flexibility(dt)
             g_rail = (
-                self.bridge.contact_flexibility(x[active], self.rails[active])
-                if active.size
-                else np.zeros((0, 0))
+                self.bridge.contact_flexibility(*contacts) if active.size else np.zeros((0, 0))
             )
             flexibility.set_step(active, g_rail)
         forces = guess
@@ -141,7 +161,7 @@ class ImplicitScheme(_Scheme):
             if iteration > 1:
                 self.vehicle.restore_state(vehicle_state)
                 self.bridge.restore_state(bridge_state)
-            delta, z, vz, w_rail = self._evaluate(time, dt, x, active, r, forces)
+            delta, z, vz, w_rail = self._evaluate(time, dt, x, active, r, forces, contacts)
             h, tangent = self.interface.law.force(delta)
             force_ok = self.force_measure.measure(forces, h)
             disp_ok = predicted is None or self.displacement_measure.measure(predicted, delta)

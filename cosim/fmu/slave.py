@@ -143,6 +143,9 @@ class VehicleSlave:
         self._do_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
         for f in (self._set_real, self._get_real, self._do_step):
             f.restype = ctypes.c_int
+        # snapshot calls of every implicit step (argument types as fmpy declares them)
+        self._get_state = dll.fmi2GetFMUstate
+        self._set_state = dll.fmi2SetFMUstate
         self.time = start_time
         try:
             self._call(
@@ -287,11 +290,17 @@ class VehicleSlave:
 
     def save_state_into(self, state: fmi2FMUstate) -> None:
         """Overwrite an existing snapshot (no allocation: use in the hot loop)."""
-        self._call("fmi2GetFMUstate", ctypes.byref(state))
+        self.messages.clear()
+        status = self._get_state(self._c, ctypes.byref(state))
+        if status > 1:
+            self._check(status, "fmi2GetFMUstate")
 
     def restore_state(self, state: fmi2FMUstate) -> None:
         """Return to a snapshot (``fmi2SetFMUstate``); the time is part of what the caller keeps."""
-        self._call("fmi2SetFMUstate", state)
+        self.messages.clear()
+        status = self._set_state(self._c, state)
+        if status > 1:
+            self._check(status, "fmi2SetFMUstate")
 
     def free_state(self, state: fmi2FMUstate) -> None:
         """Release a snapshot."""

@@ -44,10 +44,15 @@ class Irregularity(Protocol):
 def _args(x: ArrayLike, rail: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     xa = np.asarray(x, dtype=float)
     ra = np.asarray(rail)
-    if ra.size and not (ra.min() >= 0 and ra.max() <= 1 and np.all(ra == np.floor(ra))):
+    # Called every step with 1-D arrays of one shape and integer rails: the whole-number test
+    # and the broadcast are only needed for other inputs.
+    whole = ra.dtype.kind in "iub" or bool(np.all(ra == np.floor(ra)))
+    if ra.size and not (ra.min() >= 0 and ra.max() <= 1 and whole):
         msg = f"rail index {np.unique(ra[~np.isin(ra, RAILS)]).tolist()}: must be 0 or 1"
         raise IrregularityError(msg)
-    xa, ra = np.broadcast_arrays(xa, ra.astype(np.int64))
+    ra = ra.astype(np.int64, copy=False)
+    if xa.shape != ra.shape:
+        xa, ra = np.broadcast_arrays(xa, ra)
     return xa, ra
 
 
@@ -163,14 +168,15 @@ class GriddedProfile:
     def __call__(self, x: ArrayLike, rail: ArrayLike) -> NDArray[np.float64]:
         """Linear interpolation per rail; zero or held end values outside the grid."""
         xa, ra = _args(x, rail)
-        out = np.empty(xa.shape)
-        for r in RAILS:
-            sel = ra == r
-            if self.outside == "zero":
-                out[sel] = np.interp(xa[sel], self.x, self.values[r], left=0.0, right=0.0)
-            else:
-                out[sel] = np.interp(xa[sel], self.x, self.values[r])
-        return out
+        # interpolation is pointwise: both rails' profiles at every x, then each wheel's own
+        # (cheaper than selecting each rail's wheels for the few positions of a train)
+        if self.outside == "zero":
+            left = np.interp(xa, self.x, self.values[0], left=0.0, right=0.0)
+            right = np.interp(xa, self.x, self.values[1], left=0.0, right=0.0)
+        else:
+            left = np.interp(xa, self.x, self.values[0])
+            right = np.interp(xa, self.x, self.values[1])
+        return np.where(ra == 0, left, right)
 
 
 def random_profile(
@@ -304,6 +310,8 @@ class FadeIn:
         if self.length == 0:
             ramp = (xa >= self.start).astype(float)
         else:
-            s = np.clip((xa - self.start) / self.length, 0.0, 1.0)
+            s = (xa - self.start) / self.length
+            np.maximum(s, 0.0, out=s)
+            np.minimum(s, 1.0, out=s)
             ramp = 0.5 * (1.0 - np.cos(np.pi * s))
         return ramp * self.profile(xa, ra)

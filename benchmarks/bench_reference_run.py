@@ -1,0 +1,97 @@
+"""Loop throughput of the reference case: wall / simulated time, cost per step, top costs.
+
+Runs ``scenarios/shinkansen-viaduct.toml`` (16-car train, 128 wheels, 3-block frame viaduct,
+modal bridge, implicit scheme with interface Newton, dt = 1 ms) through the runner without ROS,
+MCAP or report, ``--repeat`` times, and prints per run the loop's wall time (results.h5
+``wall_time_s``: no bridge assembly, eigen solution or FMU build), the simulated time, their
+ratio (issue 5 asks for <= 0.5) and microseconds per step; then the median ratio. With
+``--profile`` one more run under cProfile prints the functions with the largest own time
+(profiling slows the loop; read the shares, not the absolute times).
+
+The machine is shared and has 2 cores: run it with one BLAS thread (faster for the small
+matrices of the loop) and compare ratios of runs made at the same time:
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_reference_run.py [--repeat 3]
+        [--profile] [--sim-time 2.0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import statistics
+import tempfile
+import tomllib
+from pathlib import Path
+
+import h5py
+
+from cosim.runner import run_scenario
+from cosim.scenario import parse_scenario
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+REFERENCE = "shinkansen-viaduct.toml"
+
+
+def reference(sim_time: float | None) -> dict:
+    """The reference scenario without MCAP and report (optionally shortened)."""
+    data = tomllib.loads((SCENARIOS / REFERENCE).read_text())
+    data["output"] = {**data.get("output", {}), "mcap": False, "report": False}
+    if sim_time is not None:
+        data["integrator"]["end_time"] = sim_time
+    return data
+
+
+def run_once(data: dict) -> tuple[float, float, int]:
+    """Loop wall time (s), simulated time (s) and steps of one run."""
+    scenario = parse_scenario(data, REFERENCE, base_dir=SCENARIOS)
+    with tempfile.TemporaryDirectory() as tmp:
+        outcome = run_scenario(scenario, Path(tmp) / "run", report=False)
+        with h5py.File(outcome.results, "r") as f:
+            wall = float(f.attrs["wall_time_s"])
+            steps = int(f.attrs["steps_completed"])
+            sim = float(f["time"][-1])
+    return wall, sim, steps
+
+
+def profile(data: dict, top: int) -> None:
+    """One run under cProfile; the ``top`` functions by own time."""
+    scenario = parse_scenario(data, REFERENCE, base_dir=SCENARIOS)
+    with tempfile.TemporaryDirectory() as tmp:
+        prof = cProfile.Profile()
+        prof.enable()
+        run_scenario(scenario, Path(tmp) / "run", report=False)
+        prof.disable()
+    stats = pstats.Stats(prof)
+    stats.sort_stats("tottime").print_stats(top)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="timed runs (median reported)")
+    parser.add_argument("--sim-time", type=float, default=None, help="shorten the run (s)")
+    parser.add_argument("--profile", action="store_true", help="one more run under cProfile")
+    parser.add_argument("--top", type=int, default=25, help="functions listed by --profile")
+    args = parser.parse_args()
+    data = reference(args.sim_time)
+    print(f"== {REFERENCE}: loop wall time per simulated time (no ROS, no report)")
+    header = ("run", 4), ("steps", 6), ("loop wall (s)", 14), ("sim (s)", 8), ("wall/sim", 9)
+    print(" ".join(f"{name:>{width}}" for name, width in header), f"{'us/step':>8}")
+    ratios = []
+    for k in range(args.repeat):
+        wall, sim, steps = run_once(data)
+        ratios.append(wall / sim)
+        print(
+            f"{k + 1:>4} {steps:>6} {wall:>14.3f} {sim:>8.3f} {wall / sim:>9.3f} "
+            f"{1e6 * wall / steps:>8.1f}"
+        )
+    if ratios:
+        print(f"median wall/sim over {len(ratios)} run(s): {statistics.median(ratios):.3f}")
+    if args.profile:
+        print("\n== top costs by own time (cProfile run)")
+        profile(data, args.top)
+
+
+if __name__ == "__main__":
+    main()
