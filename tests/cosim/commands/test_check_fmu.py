@@ -163,3 +163,76 @@ def test_bad_mapping_is_named(
     code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", _mapping(tmp_path, replace))
     assert code == 2
     assert message in out, out
+
+
+# ---------------------------------------------------------------------------- FMI 3.0
+
+
+def _errors(out: str) -> list[str]:
+    return [line for line in out.splitlines() if line.startswith("error ")]
+
+
+def test_fmi3_fmu_is_usable_with_every_scheme(
+    pythonfmu3_fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    fmu = pythonfmu3_fmus["quarter_car"]
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
+    assert code == 0, out
+    assert "model       QuarterCar3 (FMI 3.0)" in out
+    assert re.search(r"canGetAndSetFMUState +yes", out)
+    assert "implicit/aitken    yes: repeats steps with fmi3GetFMUState / fmi3SetFMUState" in out
+    assert re.search(r"implicit/newton +yes: step sensitivities by finite differences", out)
+    assert "verdict     usable" in out
+
+
+def test_fmi3_fmu_without_state_is_usable_with_limits(
+    pythonfmu3_fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    fmu = pythonfmu3_fmus["quarter_car_no_state"]
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml", "--json")
+    report, _ = json.JSONDecoder().raw_decode(out)  # the verdict line follows on stderr
+    assert code == 1
+    assert report["capabilities"]["canGetAndSetFMUState"] is False
+    assert report["schemes"]["implicit/newton"].startswith("no: canGetAndSetFMUState is false")
+    assert report["smoke"]["rolling_steps"] == 1000
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        (('force = { name = "tyre.Fz"', 'force = { name = "tyre.Fzz"'),
+         "edited.toml: wheel.force: 'tyre.Fzz' is not a variable of QuarterCar3.fmu"),
+        (('unit = "mm/s"', 'unit = "m/s"'),
+         "edited.toml: wheel.velocity: 'hub.vz' is in 'mm/s' in the FMU, the mapping says 'm/s'"),
+        (('displacement = { name = "hub.z"', 'displacement = { name = "time"'),
+         "edited.toml: wheel.displacement: 'time' has causality 'independent', expected 'output'"),
+    ],
+    ids=["missing-variable", "unit-mismatch", "wrong-causality"],
+)
+def test_fmi3_bad_mapping_gives_one_clear_message(
+    pythonfmu3_fmus: dict[str, Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    replace: tuple[str, str],
+    message: str,
+) -> None:
+    fmu = pythonfmu3_fmus["quarter_car"]
+    code, out = _check(capsys, fmu, "--map", _mapping(tmp_path, replace))
+    assert code == 2
+    errors = _errors(out)
+    assert len(errors) == 1 and errors[0].endswith(message), out
+
+
+def test_unsupported_fmi_version_is_named(
+    pythonfmu3_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fmu = _rewrite(
+        pythonfmu3_fmus["quarter_car"],
+        tmp_path / "fmi31.fmu",
+        lambda name, data: data.replace(b'fmiVersion="3.0"', b'fmiVersion="3.1"')
+        if name == "modelDescription.xml"
+        else data,
+    )
+    code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
+    assert code == 2
+    assert "fmi31.fmu: FMI 3.1 is not supported (FMI 2.0 and 3.0 are)" in out
