@@ -16,7 +16,7 @@ class ModelError(BridgeSolverError, ValueError):
 
 
 class ConstraintError(ModelError):
-    """Supports, ties or rigid links that conflict (a DOF constrained twice, a cycle, a bad node)."""
+    """Supports, ties or rigid links that conflict (a DOF constrained twice, a cycle, bad node)."""
 
 
 class EigenError(BridgeSolverError, RuntimeError):

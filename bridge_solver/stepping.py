@@ -1,4 +1,4 @@
-"""The stepping interface the master drives: any bridge solver (ours or another FE code) implements it.
+"""The stepping interface the master drives; any bridge solver (ours or another) implements it.
 
 Conventions (SI units, global axes: x along the track, y to the left, z up):
 - A *contact* is a vertical point load on one rail at a longitudinal position ``x`` (m, measured
@@ -29,7 +29,7 @@ class BridgeStepper(Protocol):
     time: float
 
     def step(self, x: NDArray, rail: NDArray, force: NDArray) -> None:
-        """Advance one step to ``time + dt`` with loads ``force`` at ``(x, rail)`` at the end of it."""
+        """Advance to ``time + dt`` with loads ``force`` at ``(x, rail)`` at the end of the step."""
         ...
 
     def rail_response(self, x: NDArray, rail: NDArray) -> tuple[NDArray, NDArray, NDArray]:
