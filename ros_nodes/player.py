@@ -1,17 +1,21 @@
 """Player: publish a recording again from its raw CDR, with the recorded types and QoS.
 
 Messages are published in log-time order, paced by their log times divided by ``rate``
-(``rate=None``: as fast as possible). ``/clock`` is re-published as recorded when the file has
-it; otherwise the player publishes a Clock with the recording's log time before each message
-(``publish_clock=True``), like ``ros2 bag play --clock``. Publishers are RELIABLE / KEEP_ALL
-unless the recording says best effort, and the player can wait for subscribers first.
+(``rate=None``: as fast as possible; :func:`paced` holds the schedule). ``/clock`` is
+re-published as recorded when the file has it (also when ``topics`` leaves it out); otherwise
+the player publishes a Clock with the recording's log time before each message
+(``publish_clock=True``), like ``ros2 bag play --clock``; ``publish_clock=False`` publishes no
+clock at all. Publishers are RELIABLE / KEEP_ALL unless the recording says best effort, and the
+player can wait for subscribers first. When ``should_stop()`` turns true (SIGINT/SIGTERM in the
+CLI) the player stops before the next message and still waits for the acknowledgements of
+what it published.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,17 +29,46 @@ from ros_nodes.errors import RecordingError, RosGraphError
 from ros_nodes.messages import clock
 from ros_nodes.msgdefs import message_class
 from ros_nodes.qos import lossless_qos, qos_from_yaml
-from ros_nodes.reader import iter_raw, read_topics
+from ros_nodes.reader import RawMessage, iter_raw, read_topics
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass
 class PlaySummary:
-    """Messages published per topic and loops done."""
+    """Messages published per topic, loops done and wall time from first to last message."""
 
     loops: int = 0
     published: dict[str, int] = field(default_factory=dict)
+    wall_time_s: float = 0.0
+
+    @property
+    def total(self) -> int:
+        return sum(self.published.values())
+
+
+def paced(
+    messages: Iterable[RawMessage],
+    rate: float | None,
+    *,
+    monotonic: Callable[[], float] = time.monotonic,
+    sleep: Callable[[float], None] = time.sleep,
+) -> Iterator[RawMessage]:
+    """Yield ``messages`` no earlier than their log-time offset from the first one / ``rate``.
+
+    The schedule is absolute (from the wall time of the first message), so a late message does
+    not delay the ones after it; ``rate=None`` yields at once.
+    """
+    wall0 = t0 = None
+    for m in messages:
+        if rate is not None:
+            if t0 is None:
+                wall0, t0 = monotonic(), m.log_time_ns
+            else:
+                delay = wall0 + (m.log_time_ns - t0) * 1e-9 / rate - monotonic()
+                if delay > 0.0:
+                    sleep(delay)
+        yield m
 
 
 def play(
@@ -49,8 +82,12 @@ def play(
     match_timeout_s: float = 30.0,
     should_stop: Callable[[], bool] = lambda: False,
     domain_id: int | None = None,
+    on_loop: Callable[[int], None] | None = None,
 ) -> PlaySummary:
     """Publish the recording at ``path``; return what was published.
+
+    ``on_loop(k)`` is called after the k-th complete pass over the file; ``loops`` counts
+    complete passes only (a pass cut short by ``should_stop`` is not one).
 
     Raises:
         RecordingError: unreadable file or unknown topic.
@@ -64,6 +101,10 @@ def play(
     for t in chosen:
         if t not in infos:
             raise RecordingError(f"{path}: topic {t!r} not recorded; has {sorted(infos)}")
+    if not publish_clock:
+        chosen = [t for t in chosen if t != "/clock"]
+    elif "/clock" in infos and "/clock" not in chosen:
+        chosen.append("/clock")
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     summary = PlaySummary(published=dict.fromkeys(chosen, 0))
@@ -77,27 +118,27 @@ def play(
         if publish_clock and "/clock" not in infos:
             clock_pub = node.create_publisher(Clock, "/clock", lossless_qos())
         _wait(pubs, wait_subscribers, match_timeout_s)
-        while not should_stop():
-            wall0 = time.monotonic()
-            t0: int | None = None
-            for m in iter_raw(path, chosen):
-                if should_stop():
+        wall0 = time.monotonic()
+        try:
+            while not should_stop():
+                for m in paced(iter_raw(path, chosen), rate):
+                    if should_stop():
+                        break
+                    if clock_pub is not None:
+                        clock_pub.publish(clock(m.log_time_ns))
+                    pubs[m.topic].publish(m.data)
+                    summary.published[m.topic] += 1
+                else:
+                    summary.loops += 1
+                    if on_loop is not None:
+                        on_loop(summary.loops)
+                if not loop:
                     break
-                t0 = m.log_time_ns if t0 is None else t0
-                if rate is not None:
-                    delay = wall0 + (m.log_time_ns - t0) * 1e-9 / rate - time.monotonic()
-                    if delay > 0.0:
-                        time.sleep(delay)
-                if clock_pub is not None:
-                    clock_pub.publish(clock(m.log_time_ns))
-                pubs[m.topic].publish(m.data)
-                summary.published[m.topic] += 1
-            summary.loops += 1
-            if not loop:
-                break
-        for p in pubs.values():
-            p.wait_for_all_acked(Duration(seconds=10))
-        node.destroy_node()
+            summary.wall_time_s = time.monotonic() - wall0
+        finally:
+            for p in pubs.values():
+                p.wait_for_all_acked(Duration(seconds=10))
+            node.destroy_node()
     finally:
         context.try_shutdown()
     logger.info("played %s: %s", path, summary)

@@ -70,11 +70,14 @@ def play_cmd(recording: Path, rate: float, afap: bool, loop: bool, topics: tuple
     try:
         summary = play(recording, rate=None if afap else rate, loop=loop,
                        topics=list(topics) or None, publish_clock=not no_clock,
-                       wait_subscribers=wait_subscribers, should_stop=stop)
+                       wait_subscribers=wait_subscribers, should_stop=stop,
+                       on_loop=lambda k: click.echo(f"loop {k} done", err=True))
     except RosNodesError as exc:
         raise _ros_error(exc) from None
     for topic, count in summary.published.items():
         click.echo(f"{topic}: {count}")
+    click.echo(f"{recording}: {summary.total} messages in {summary.wall_time_s:.3f} s, "
+               f"{summary.loops} complete loop(s)")
 
 
 @click.command(
