@@ -303,6 +303,7 @@ def test_fmi3_quarter_car_matches_the_independent_ode_and_its_fmi2_twin(
         # message follows.
         ("fail_after", r"QuarterCar3.fmu: fmi3DoStep at t = 0.1 s returned discard \(2\): "
                        r"doStep at t = 0.1: hub solver diverged"),
+        ("terminate_after", r"QuarterCar3.fmu: fmi3DoStep at t = 0.1 s asked to terminate"),
     ],
 )
 def test_fmi3_bad_output_or_failing_step_stops_the_run_and_keeps_results(

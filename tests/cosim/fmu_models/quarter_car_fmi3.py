@@ -2,7 +2,8 @@
 (pythonfmu3), with the same names, units and dynamics (``quarter_car_dynamics.py``).
 
 Units are declared the FMI 3.0 way (``<UnitDefinitions>`` with base units and factors, and
-``unit`` on each ``<Float64>``). ``fail_after`` (s) makes the step fail on purpose.
+``unit`` on each ``<Float64>``). ``nan_after``, ``fail_after`` and ``terminate_after`` (s)
+make it misbehave on purpose (NaN output, failing step, ``terminateSimulation`` set).
 """
 
 import math
@@ -13,6 +14,7 @@ from pythonfmu3 import (
     Fmi3Initial,
     Fmi3Slave,
     Fmi3Status,
+    Fmi3StepResult,
     Fmi3Variability,
     Unit,
 )
@@ -46,6 +48,7 @@ class QuarterCar3(Fmi3Slave):
         self.track_offset = 700.0
         self.nan_after = 1e9
         self.fail_after = 1e9
+        self.terminate_after = 1e9
         self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
         self.broken = 0.0
         self.Fz = self.static_kN()
@@ -57,6 +60,7 @@ class QuarterCar3(Fmi3Slave):
         tunable = {"causality": Fmi3Causality.parameter, "variability": Fmi3Variability.tunable}
         self.register_variable(Float64("nan_after", unit="s", **tunable))
         self.register_variable(Float64("fail_after", unit="s", **tunable))
+        self.register_variable(Float64("terminate_after", unit="s", **tunable))
         self.register_variable(
             Float64("time", causality=Fmi3Causality.independent,
                     variability=Fmi3Variability.continuous)
@@ -95,6 +99,8 @@ class QuarterCar3(Fmi3Slave):
         self.time = current_time + step_size
         if self.time > self.nan_after + 1e-12:
             self.broken = 1.0
+        if self.time > self.terminate_after + 1e-12:
+            return Fmi3StepResult(terminateSimulation=True)
         return True
 
     def _get_fmu_state(self):
