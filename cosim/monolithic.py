@@ -27,7 +27,6 @@ and Newton's Jacobian ``K_eff + (1+a) H^T diag(P') H``, ``K_eff = M/(beta dt^2) 
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,12 +39,9 @@ from bridge_solver.damping import rayleigh_matrix
 from bridge_solver.hht import HHTParameters
 from bridge_solver.loads import RailInterpolator
 from cosim.bridge_factory import build_bridge, build_stepper
-from cosim.coupling.interface import ContactInterface
 from cosim.errors import CosimError
-from cosim.runner import rail_extent
 from cosim.scenario import Scenario
-from cosim.track.motion import end_time as motion_end_time
-from cosim.track_factory import build_contact_law, build_irregularity, build_motion
+from cosim.track_factory import build_interface, step_count
 from cosim.vehicle import open_vehicle, vehicle_fmu_path
 
 __all__ = ["MonolithicError", "run_monolithic"]
@@ -144,24 +140,9 @@ def run_monolithic(
     params: dict[str, float] = {"alpha": integ.alpha, "substeps": 1}
     params.update(scenario.vehicle.parameters)
     train = train_matrices(fmu, params)
-    law = build_contact_law(scenario, wheels.static_loads)
-    motion = build_motion(scenario)
-    interface = ContactInterface(
-        wheels,
-        law,
-        build_irregularity(scenario),
-        lambda t: float(motion.position(t)),
-        rail_extent(model),
-    )
+    interface, motion = build_interface(scenario, wheels, model)
     if n_steps is None:
-        t_end = (
-            motion_end_time(
-                motion, float(wheels.offsets.max()), model.length, integ.free_vibration_time
-            )
-            if integ.end_time == "auto"
-            else float(integ.end_time)
-        )
-        n_steps = math.ceil(t_end / integ.dt - 1e-9)
+        n_steps = step_count(scenario, motion, wheels, model.length)
     return _integrate(interface, train, bridge, integ.dt, integ.alpha, n_steps, model, dense)
 
 

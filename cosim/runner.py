@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import logging
-import math
 import time as _time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -18,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from bridge_solver.model import BridgeModel
 from cosim import __version__
 from cosim.bridge_factory import build_bridge, build_stepper
 from cosim.coupling.accel import ACCELERATIONS
@@ -29,8 +27,7 @@ from cosim.coupling.schemes import GaussSeidelScheme, ImplicitScheme, JacobiSche
 from cosim.errors import NotImplementedYetError
 from cosim.results import ResultsRecorder, git_revision
 from cosim.scenario import Scenario
-from cosim.track.motion import end_time as motion_end_time
-from cosim.track_factory import build_contact_law, build_irregularity, build_motion
+from cosim.track_factory import build_interface, step_count
 from cosim.vehicle import open_vehicle, vehicle_fmu_path
 
 log = logging.getLogger(__name__)
@@ -87,24 +84,9 @@ def run_scenario(
     vehicle = open_vehicle(scenario, integ, vehicle_fmu_path(scenario))
     try:
         wheels = vehicle.wheels
-        law = build_contact_law(scenario, wheels.static_loads)
-        motion = build_motion(scenario)
-        interface = ContactInterface(
-            wheels,
-            law,
-            build_irregularity(scenario),
-            lambda t: float(motion.position(t)),
-            rail_extent(model),
-        )
+        interface, motion = build_interface(scenario, wheels, model)
         _require_start_off_the_bridge(interface)
-        t_end = (
-            motion_end_time(
-                motion, float(wheels.offsets.max()), model.length, integ.free_vibration_time
-            )
-            if integ.end_time == "auto"
-            else float(integ.end_time)
-        )
-        n_steps = math.ceil(t_end / integ.dt - 1e-9)
+        n_steps = step_count(scenario, motion, wheels, model.length)
         scheme = _scheme(scenario, vehicle, bridge, interface, lambda t: float(motion.speed(t)))
         metadata = {
             "scenario_name": scenario.name,
@@ -240,11 +222,6 @@ def _scheme(scenario: Scenario, vehicle, bridge, interface, speed=None):
         AbsRelMeasure("penetration", tol.displacement_abs, tol.displacement_rel),
         c.max_iterations,
     )
-
-
-def rail_extent(model: BridgeModel) -> tuple[float, float]:
-    """The stretch of track (m) on which the bridge model has rails."""
-    return min(float(r.x[0]) for r in model.rails), max(float(r.x[-1]) for r in model.rails)
 
 
 def _require_start_off_the_bridge(interface: ContactInterface) -> None:

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from bridge_solver.model import BridgeModel
 from cosim.contact import ContactLaw, make_contact_law
+from cosim.coupling.interface import ContactInterface
+from cosim.coupling.sides import Wheels
 from cosim.scenario import (
     BumpIrregularity,
     CsvIrregularity,
@@ -22,6 +27,7 @@ from cosim.track.irregularity import (
 )
 from cosim.track.measured import read_profile_csv
 from cosim.track.motion import Braking, ConstantSpeed, TrainMotion
+from cosim.track.motion import end_time as motion_end_time
 from cosim.track.psd import psd_by_name
 
 _RAILS = {"both": (0, 1), "left": (0,), "right": (1,)}
@@ -91,3 +97,34 @@ def build_contact_law(scenario: Scenario, static_loads: np.ndarray) -> ContactLa
     if c.law == "linearised-hertz":
         return make_contact_law("linearised-hertz", static_load=static_loads, radius=c.wheel_radius)
     return make_contact_law("hertz", radius=c.wheel_radius)
+
+
+def rail_extent(model: BridgeModel) -> tuple[float, float]:
+    """The stretch of track (m) on which the bridge model has rails."""
+    return min(float(r.x[0]) for r in model.rails), max(float(r.x[-1]) for r in model.rails)
+
+
+def build_interface(
+    scenario: Scenario, wheels: Wheels, model: BridgeModel
+) -> tuple[ContactInterface, TrainMotion]:
+    """The wheel-rail interface of the scenario's train on ``model``, and the train's motion."""
+    motion = build_motion(scenario)
+    interface = ContactInterface(
+        wheels,
+        build_contact_law(scenario, wheels.static_loads),
+        build_irregularity(scenario),
+        lambda t: float(motion.position(t)),
+        rail_extent(model),
+    )
+    return interface, motion
+
+
+def step_count(scenario: Scenario, motion: TrainMotion, wheels: Wheels, length: float) -> int:
+    """Steps to the scenario's end time ("auto": last axle off the bridge + free vibration)."""
+    integ = scenario.integrator
+    if integ.end_time == "auto":
+        last_axle = float(wheels.offsets.max())
+        t_end = motion_end_time(motion, last_axle, length, integ.free_vibration_time)
+    else:
+        t_end = float(integ.end_time)
+    return math.ceil(t_end / integ.dt - 1e-9)
