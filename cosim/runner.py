@@ -181,8 +181,9 @@ def _scheme(scenario: Scenario, vehicle, bridge, interface, speed=None):
     name = c.scheme
     if name == "implicit" and not vehicle.can_rollback and "scheme" not in c.model_fields_set:
         log.warning(
-            "vehicle FMU cannot roll back (canGetAndSetFMUstate is false): the implicit "
-            "scheme is impossible, running the explicit gauss-seidel scheme instead"
+            "vehicle FMU cannot roll back (it does not get and set its FMU state: "
+            "canGetAndSetFMUstate / canGetAndSetFMUState is false): the implicit scheme is "
+            "impossible, running the explicit gauss-seidel scheme instead"
         )
         name = "gauss-seidel"
     tol = c.tolerance
