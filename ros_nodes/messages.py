@@ -1,8 +1,16 @@
-"""Turn observer samples into ROS messages (no I/O here): Imu, Clock, DiagnosticArray, topics."""
+"""Turn observer samples into ROS messages (no I/O here): Imu, Clock, DiagnosticArray, topics.
+
+The simulation node publishes Imu and Clock as serialized CDR from :class:`ImuEncoder` and
+:class:`ClockEncoder`: a message serialized once by rclpy is the template, and each message only
+patches the stamp and the three accelerations into a copy (no per-message Python message
+objects, no conversion to C structures). The bytes equal ``serialize_message`` of
+:func:`imu` / :func:`clock` with the same values.
+"""
 
 from __future__ import annotations
 
 import re
+import struct
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -102,3 +110,56 @@ def diagnostics(t_ns: int, diag: StepDiagnostics) -> DiagnosticArray:
     array = DiagnosticArray(status=[status])
     array.header.stamp = stamp(t_ns)
     return array
+
+
+#: Distinct values placed in the template to find where the accelerations are serialized.
+_PROBE = (1.2345678901234567e-300, -2.3456789012345678e-299, 3.4567890123456789e-298)
+#: CDR encapsulation header (4 bytes) precedes the payload; a leading Time is (int32, uint32).
+_STAMP_OFFSET = 4
+
+
+def _byte_order(template: bytes) -> str:
+    return "<" if template[1] & 1 else ">"  # encapsulation id 0x0001 = CDR little endian
+
+
+class ClockEncoder:
+    """Serialized rosgraph_msgs/Clock for a time in ns."""
+
+    __slots__ = ("_buf", "_stamp")
+
+    def __init__(self) -> None:
+        from rclpy.serialization import serialize_message
+
+        template = serialize_message(clock(0))
+        self._buf = bytearray(template)
+        self._stamp = struct.Struct(_byte_order(template) + "iI")
+
+    def encode(self, t_ns: int) -> bytes:
+        self._stamp.pack_into(self._buf, _STAMP_OFFSET, *divmod(t_ns, 1_000_000_000))
+        return bytes(self._buf)
+
+
+class ImuEncoder:
+    """Serialized sensor_msgs/Imu of one sensor (fixed frame and variance) for (t_ns, acc)."""
+
+    __slots__ = ("_acc", "_acc_offset", "_buf", "_stamp")
+
+    def __init__(self, frame_id: str, variance: float) -> None:
+        from rclpy.serialization import serialize_message
+
+        template = serialize_message(imu(0, frame_id, _PROBE, variance))
+        order = _byte_order(template)
+        self._acc = struct.Struct(order + "3d")
+        probe = self._acc.pack(*_PROBE)
+        self._acc_offset = template.find(probe)
+        if self._acc_offset < 0 or template.find(probe, self._acc_offset + 1) >= 0:
+            raise RosGraphError(f"Imu of frame {frame_id!r}: cannot locate linear_acceleration "
+                                "in the serialized template")
+        self._buf = bytearray(template)
+        self._stamp = struct.Struct(order + "iI")
+
+    def encode(self, t_ns: int, acc: tuple[float, float, float]) -> bytes:
+        buf = self._buf
+        self._stamp.pack_into(buf, _STAMP_OFFSET, *divmod(t_ns, 1_000_000_000))
+        self._acc.pack_into(buf, self._acc_offset, float(acc[0]), float(acc[1]), float(acc[2]))
+        return bytes(buf)

@@ -39,6 +39,9 @@ from ros_nodes.qos import lossless_qos, qos_to_yaml
 
 logger = logging.getLogger(__name__)
 
+#: Most messages one callback takes from its subscription before returning to the executor.
+_BATCH = 256
+
 #: Topics every node may publish that ``--all`` leaves out.
 INTERNAL_TOPICS = frozenset({"/rosout", "/parameter_events"})
 
@@ -147,11 +150,15 @@ class Recorder:
     def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
         cls = message_class(msgtype)
         self._subscriptions[topic] = self.node.create_subscription(
-            cls, topic, self._callback(topic, msgtype), qos, raw=True
+            cls, topic, self._callback(topic, msgtype, cls), qos, raw=True
         )
         logger.info("recording %s (%s)", topic, msgtype)
 
-    def _callback(self, topic: str, msgtype: str) -> Callable[[bytes], None]:
+    def _callback(self, topic: str, msgtype: str, cls: type) -> Callable[[bytes], None]:
+        """The subscription's callback: writes the message the executor took, then takes and
+        writes what else is waiting on this subscription (up to ``_BATCH``) without going back
+        through the executor, whose per-message wait-set round trip dominated the recorder's
+        cost at thousands of messages per second."""
         writer = self.writer
         channel = None
 
@@ -161,7 +168,13 @@ class Recorder:
             if channel is None:
                 channel = self._register(topic, msgtype)
             writer.write(channel, data, now)
-            self.received += 1
+            n = 1
+            handle = self._subscriptions[topic].handle  # type: ignore[attr-defined]
+            with handle:
+                while n < _BATCH and (taken := handle.take_message(cls, True)) is not None:
+                    writer.write(channel, taken[0], time.time_ns())
+                    n += 1
+            self.received += n
 
         return on_message
 

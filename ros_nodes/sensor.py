@@ -124,6 +124,39 @@ def ideal(frame_id: str, *, include_gravity: bool = True) -> SensorSpec:
     return SensorSpec(frame_id=frame_id, include_gravity=include_gravity)
 
 
+class _SosCascade:
+    """Second-order sections run one 3-axis sample at a time, in Python floats.
+
+    The recurrence is scipy.signal.sosfilt's (direct form II transposed, the same operations
+    in the same order, so the same numbers); at one sample per call sosfilt costs ~60-170 us in
+    call overhead, this ~10 us. The state starts at the steady state of the first sample
+    (``sosfilt_zi`` times it), so a constant input such as gravity gives no transient.
+    """
+
+    __slots__ = ("_sections", "_state", "_zi")
+
+    def __init__(self, sos: NDArray[np.float64]) -> None:
+        sos = np.asarray(sos, dtype=float)
+        self._sections = [(float(r[0] / r[3]), float(r[1] / r[3]), float(r[2] / r[3]),
+                           float(r[4] / r[3]), float(r[5] / r[3])) for r in sos]
+        self._zi = signal.sosfilt_zi(sos).tolist()  # (n_sections, 2), unit-step steady state
+        self._state: list[list[list[float]]] | None = None
+
+    def step(self, x: list[float]) -> list[float]:
+        """Filter one sample (one value per axis); return the filtered values."""
+        if self._state is None:
+            self._state = [[[z0 * v, z1 * v] for z0, z1 in self._zi] for v in x]
+        out = []
+        for v, axis in zip(x, self._state, strict=True):
+            for (b0, b1, b2, a1, a2), z in zip(self._sections, axis, strict=True):
+                y = b0 * v + z[0]
+                z[0] = b1 * v - a1 * y + z[1]
+                z[1] = b2 * v - a2 * y
+                v = y
+            out.append(v)
+        return out
+
+
 class SensorModel:
     """Streaming state of one sensor: feed solver samples, get output samples.
 
@@ -143,7 +176,7 @@ class SensorModel:
         self._sigma = spec.noise_sigma_m_s2
         self._bias = np.asarray(spec.bias_m_s2, dtype=float)
         self._sos: NDArray[np.float64] | None = None
-        self._zi: NDArray[np.float64] | None = None
+        self._cascade: _SosCascade | None = None
         if spec.rate_hz is not None:
             fs_in = 1.0 / solver_dt
             cutoff = spec.cutoff_fraction * spec.rate_hz
@@ -154,6 +187,7 @@ class SensorModel:
                     "lower rate_hz or the solver step"
                 )
             self._sos = signal.butter(spec.filter_order, cutoff, fs=fs_in, output="sos")
+            self._cascade = _SosCascade(self._sos)
         self._prev: tuple[float, NDArray[np.float64]] | None = None
         self._next_k = 0
 
@@ -169,12 +203,8 @@ class SensorModel:
         return float(gd[0]) / fs_in
 
     def _filter(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        assert self._sos is not None
-        if self._zi is None:
-            zi1 = signal.sosfilt_zi(self._sos)  # (n_sections, 2), unit-step steady state
-            self._zi = zi1[:, :, None] * x[None, None, :]
-        y, self._zi = signal.sosfilt(self._sos, x[None, :], axis=0, zi=self._zi)
-        return y[0]
+        assert self._cascade is not None
+        return np.array(self._cascade.step(x.tolist()))
 
     def _measure(self, t: float, f: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         spec = self.spec

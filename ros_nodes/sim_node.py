@@ -88,14 +88,14 @@ class SimulationSummary:
 class _Stream:
     """One IMU stream: publisher, sensor model, frame."""
 
-    __slots__ = ("frame_id", "model", "publisher", "topic", "variance")
+    __slots__ = ("encoder", "model", "publish", "publisher", "topic")
 
     def __init__(self, topic: str, publisher: Publisher, model: SensorModel) -> None:
         self.topic = topic
         self.publisher = publisher
+        self.publish = publisher.publish
         self.model = model
-        self.frame_id = model.spec.frame_id
-        self.variance = model.spec.variance_m2_s4
+        self.encoder = messages.ImuEncoder(model.spec.frame_id, model.spec.variance_m2_s4)
 
 
 class SimulationNode:
@@ -171,11 +171,11 @@ class SimulationNode:
 
     def _publish_imu(self, stream: _Stream, t: float, acc: tuple[float, float, float],
                      counts: dict[str, int]) -> None:
-        for tk, measured in stream.model.push(t, acc):
-            stream.publisher.publish(
-                messages.imu(messages.to_ns(tk), stream.frame_id, measured, stream.variance)
-            )
-            counts[stream.topic] += 1
+        encode, publish = stream.encoder.encode, stream.publish
+        outputs = stream.model.push(t, acc)
+        for tk, measured in outputs:
+            publish(encode(messages.to_ns(tk), measured))
+        counts[stream.topic] += len(outputs)
 
     def run(self) -> SimulationSummary:
         """Wait for subscribers, publish every sample of the source, wait for acknowledgements."""
@@ -185,6 +185,7 @@ class SimulationNode:
         rtf = self.config.real_time_factor
         wall0 = time.monotonic()
         last_t = None
+        clock_encoder = messages.ClockEncoder()
         try:
             for sample in self.source:
                 if last_t is not None and not sample.t > last_t:
@@ -196,7 +197,7 @@ class SimulationNode:
                     if delay > 0.0:
                         time.sleep(delay)
                 t_ns = messages.to_ns(sample.t)
-                self._clock.publish(messages.clock(t_ns))
+                self._clock.publish(clock_encoder.encode(t_ns))
                 counts[CLOCK_TOPIC] += 1
                 for name, stream in self._points.items():
                     try:
