@@ -84,11 +84,12 @@ class ContactLossRecorder:
         shape = self.static_loads.shape
         # Cheap tests every step (shapes, one finite sum, the smallest force); the full
         # validation, which names the wheels at fault, only when one of them fails.
+        f_min = float(f.min()) if f.size else math.inf
         if (
             f.shape != shape
             or d.shape != shape
             or not math.isfinite(float(f.sum()) + float(d.sum()))
-            or (f.size > 0 and f.min() < 0.0)
+            or f_min < 0.0
         ):
             self._validate(time, f, d)
         if self._last_time is not None and not time > self._last_time:
@@ -101,9 +102,9 @@ class ContactLossRecorder:
         np.copyto(self.max_load_reduction, ratio, where=larger)
         np.copyto(self.time_of_max_load_reduction, time, where=larger)
 
-        lost = f <= 0.0
-        if self._n_open == 0 and not lost.any():
+        if self._n_open == 0 and f_min > 0.0:
             return  # no wheel has lost contact, none is regaining it
+        lost = f <= 0.0
         is_open = ~np.isnan(self._open_since)
         starting = lost & ~is_open
         self._open_since[starting] = time

@@ -5,13 +5,14 @@ block-diagonal over groups of wheels that share a body, i.e. cars), ``G_rail`` t
 contact flexibility among the wheels on the bridge this step. Newton needs
 ``(I + diag(t) G)^-1 r``: only the groups with a wheel on the bridge are coupled through the
 bridge and need one dense solve; every other group is an independent small system, solved
-all at once as a batch.
+all at once as a batch with inverses kept while the tangents of its wheels stay the same.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
@@ -47,6 +48,7 @@ class InterfaceFlexibility:
         self.g_rail = np.zeros((0, 0))
         self._key: bytes | None = None
         self._active_key: bytes | None = None
+        self._free_key: bytes | None = None
         self._set_coupling(self.active)
 
     def set_step(self, active: NDArray, g_rail: NDArray) -> None:
@@ -83,6 +85,7 @@ class InterfaceFlexibility:
                 self._free_idx = np.stack([self.groups[g] for g in self._free_groups])
                 self._free_blocks = self._blocks[self._free_groups]
                 self._free_eye = np.eye(self._free_idx.shape[1])
+            self._free_key = None
         if self._c.size:
             # flat indices of the (active, active) entries of the coupled block
             pos = np.searchsorted(self._c, active)
@@ -101,14 +104,26 @@ class InterfaceFlexibility:
         if c.size:
             A = tangent[c, None] * self._Gc
             A.reshape(-1)[:: c.size + 1] += 1.0  # the diagonal (A is a new C-ordered array)
-            out[c] = np.linalg.solve(A, rhs[c])
+            # LAPACK gesv directly: the same solve as numpy.linalg.solve without its wrapper
+            _, _, x, info = lapack.dgesv(A, rhs[c], overwrite_b=1)
+            if info > 0:
+                raise np.linalg.LinAlgError("Singular matrix")
+            out[c] = x
         free = self._free_groups
         if free.size:
             if self._uniform:
                 idx = self._free_idx
-                A = tangent[idx][:, :, None] * self._free_blocks
-                A += self._free_eye
-                out[idx] = np.linalg.solve(A, rhs[idx][:, :, None])[:, :, 0]
+                t_free = tangent[idx]
+                key = t_free.tobytes()
+                if key != self._free_key:
+                    # Off the bridge a group's matrix changes only with its wheels' tangents,
+                    # which a linear law keeps while the contacts stay closed: invert the
+                    # batch once and apply it until then.
+                    A = t_free[:, :, None] * self._free_blocks
+                    A += self._free_eye
+                    self._free_inv = np.linalg.inv(A)
+                    self._free_key = key
+                out[idx] = np.einsum("gij,gj->gi", self._free_inv, rhs[idx])
             else:
                 for g in free:
                     i = self.groups[g]

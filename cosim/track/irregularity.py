@@ -167,7 +167,10 @@ class GriddedProfile:
 
     def __call__(self, x: ArrayLike, rail: ArrayLike) -> NDArray[np.float64]:
         """Linear interpolation per rail; zero or held end values outside the grid."""
-        xa, ra = _args(x, rail)
+        return self._interpolate(*_args(x, rail))
+
+    def _interpolate(self, xa: NDArray[np.float64], ra: NDArray[np.int64]) -> NDArray[np.float64]:
+        """:meth:`__call__` for arguments that passed ``_args``."""
         # interpolation is pointwise: both rails' profiles at every x, then each wheel's own
         # (cheaper than selecting each rail's wheels for the few positions of a train)
         if self.outside == "zero":
@@ -307,11 +310,15 @@ class FadeIn:
     def __call__(self, x: ArrayLike, rail: ArrayLike) -> NDArray[np.float64]:
         """The profile times the ramp (0 before ``start``, 1 after ``start + length``)."""
         xa, ra = _args(x, rail)
+        inner = self.profile
+        r = inner._interpolate(xa, ra) if isinstance(inner, GriddedProfile) else inner(xa, ra)
         if self.length == 0:
             ramp = (xa >= self.start).astype(float)
         else:
             s = (xa - self.start) / self.length
+            if s.size and s.min() >= 1.0:
+                return r  # every position past the ramp, where it is exactly 1
             np.maximum(s, 0.0, out=s)
             np.minimum(s, 1.0, out=s)
             ramp = 0.5 * (1.0 - np.cos(np.pi * s))
-        return ramp * self.profile(xa, ra)
+        return ramp * r
