@@ -4,13 +4,15 @@
 
 1. pick a free ROS_DOMAIN_ID (:func:`free_domain_id`) and set localhost-only discovery
    (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) in the children's environment only;
-2. start ``python -m ros_nodes.recorder --regex ... --ready`` and wait for its READY line;
-3. run the simulation node in a spawned process (``source_factory`` is called there; it must
-   be picklable: a module-level function or a functools.partial of one), which waits for the
-   recorder's subscriptions, publishes everything and waits for the acknowledgements;
-4. send SIGINT to the recorder, which drains, writes the summary and closes the file.
+2. start the simulation node in a spawned process (``source_factory`` is called there; it must
+   be picklable: a module-level function or a functools.partial of one) and, meanwhile,
+   ``python -m ros_nodes.recorder --regex ... --ready``, waiting for its READY line; the node
+   waits for the recorder's subscriptions, publishes everything and waits for the
+   acknowledgements;
+3. send SIGINT to the recorder as soon as the node reports its summary (while the node
+   process shuts down); the recorder drains, writes the summary and closes the file.
 
-If the simulation crashes, or this process gets SIGINT/SIGTERM, step 4 still runs and the
+If the simulation crashes, or this process gets SIGINT/SIGTERM, step 3 still runs and the
 MCAP is complete with everything received; the failure is then raised as LaunchError.
 """
 
@@ -102,6 +104,7 @@ class RecorderProcess:
                "--ready"]
         if regex:
             cmd += ["--regex", regex]
+        self._stop_sent = False
         self._log = open(log_path, "ab") if log_path else subprocess.DEVNULL
         self.proc = subprocess.Popen(cmd, env=dict(env), stdout=subprocess.PIPE,
                                      stderr=self._log, stdin=subprocess.DEVNULL)
@@ -126,10 +129,16 @@ class RecorderProcess:
                if code is None else f"recorder for {self.path} exited with code {code}")
         raise LaunchError(msg)
 
+    def request_stop(self) -> None:
+        """SIGINT without waiting (the recorder then drains and closes the file)."""
+        if self.proc.poll() is None and not self._stop_sent:
+            self.proc.send_signal(signal.SIGINT)
+            self._stop_sent = True
+
     def stop(self, timeout_s: float = 30.0) -> int:
         """SIGINT, wait for the file to be closed; SIGKILL only after ``timeout_s``."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            self.request_stop()
             try:
                 self.proc.wait(timeout_s)
             except subprocess.TimeoutExpired:
@@ -213,27 +222,35 @@ def run_with_ros(
         if not re.match(r"^/[A-Za-z0-9_/]+$", topic):
             raise LaunchError(f"topics: {topic!r} is not a valid absolute topic name")
     logger.info("ROS domain %d, recording to %s", domain, mcap_path)
-    recorder = RecorderProcess(
-        mcap_path,
-        topics=list(topics) if topics is not None else (),
-        regex=None if topics is not None else SIMULATION_TOPICS_REGEX,
-        env=env,
-        ready_timeout_s=ready_timeout_s,
-        log_path=Path(recorder_log) if recorder_log else None,
-    )
     ctx = multiprocessing.get_context("spawn")
     queue = ctx.Queue()
     child = ctx.Process(target=_simulation_child, args=(source_factory, sim_config, domain, queue),
                         name="cosim-simulation")
     summary: SimulationSummary | None = None
     failure: str | None = None
+    recorder: RecorderProcess | None = None
+    code = 0
     try:
+        # the child imports and builds its node while the recorder starts; it publishes
+        # nothing before the recorder's subscriptions have matched
         child.start()
+        recorder = RecorderProcess(
+            mcap_path,
+            topics=list(topics) if topics is not None else (),
+            regex=None if topics is not None else SIMULATION_TOPICS_REGEX,
+            env=env,
+            ready_timeout_s=ready_timeout_s,
+            log_path=Path(recorder_log) if recorder_log else None,
+        )
         while summary is None and child.is_alive():
             try:
                 summary = queue.get(timeout=0.2)
             except queue_module.Empty:
                 continue
+        if summary is not None:
+            # everything is acknowledged: the recorder drains and closes while the child
+            # tears its node down
+            recorder.request_stop()
         child.join()
         if summary is None and not queue.empty():
             summary = queue.get()
@@ -243,7 +260,8 @@ def run_with_ros(
         if child.is_alive():
             child.terminate()
             child.join(10.0)
-        code = recorder.stop()
+        if recorder is not None:
+            code = recorder.stop()
     if code != 0:
         failure = (failure + "; " if failure else "") + f"recorder exited with code {code}"
     if failure:

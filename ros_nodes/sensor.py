@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from ros_nodes.errors import SensorModelError
 
@@ -139,6 +138,8 @@ class _SosCascade:
         sos = np.asarray(sos, dtype=float)
         self._sections = [(float(r[0] / r[3]), float(r[1] / r[3]), float(r[2] / r[3]),
                            float(r[4] / r[3]), float(r[5] / r[3])) for r in sos]
+        from scipy import signal  # here, not at import: scipy.signal costs ~1.5 s to import
+
         self._zi = signal.sosfilt_zi(sos).tolist()  # (n_sections, 2), unit-step steady state
         self._state: list[list[list[float]]] | None = None
 
@@ -186,6 +187,8 @@ class SensorModel:
                     f"rate_hz) is not below the solver Nyquist {0.5 * fs_in:g} Hz; "
                     "lower rate_hz or the solver step"
                 )
+            from scipy import signal
+
             self._sos = signal.butter(spec.filter_order, cutoff, fs=fs_in, output="sos")
             self._cascade = _SosCascade(self._sos)
         self._prev: tuple[float, NDArray[np.float64]] | None = None
@@ -196,6 +199,8 @@ class SensorModel:
         """Low-frequency group delay of the anti-alias filter in s (0 without a filter)."""
         if self._sos is None:
             return 0.0
+        from scipy import signal
+
         b, a = signal.sos2tf(self._sos)
         fs_in = 1.0 / self.solver_dt
         f_probe = 0.01 * self.spec.cutoff_fraction * float(self.spec.rate_hz or 0.0)
