@@ -30,7 +30,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,9 +76,26 @@ def free_domain_id(*, low: int = 10, high: int = 100, rng: random.Random | None 
     raise LaunchError(f"no free ROS domain id in [{low}, {high}]")
 
 
+#: Fast DDS profile with a 50 ms heartbeat for reliable writers (see the file's comment).
+FASTDDS_PROFILES = Path(__file__).with_name("fastdds_profiles.xml")
+_FASTDDS_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def with_fastdds_defaults(env: MutableMapping[str, str]) -> MutableMapping[str, str]:
+    """Point Fast DDS at :data:`FASTDDS_PROFILES` unless ``env`` names a profile file already.
+
+    With Fast DDS's default 3 s heartbeat, the acknowledgement wait at the end of a run (and
+    of a play) took up to 3 s whatever the run's length.
+    """
+    env.setdefault(_FASTDDS_ENV, str(FASTDDS_PROFILES))
+    return env
+
+
 def isolated_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Environment for a child process: ``base`` plus the domain and localhost-only discovery."""
+    """Environment for a child process: ``base`` plus the domain, localhost-only discovery and
+    the Fast DDS profile (:func:`with_fastdds_defaults`)."""
     env = dict(os.environ if base is None else base)
+    with_fastdds_defaults(env)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
@@ -160,7 +177,9 @@ def _simulation_child(
     domain_id: int,
     queue: multiprocessing.Queue,
 ) -> None:
-    os.environ.update(isolated_env(domain_id, base={}))
+    env = isolated_env(domain_id)  # the inherited environment, isolated
+    os.environ.clear()
+    os.environ.update(env)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     summary = run_simulation(source_factory(), config, domain_id=domain_id)
     queue.put(summary)

@@ -6,6 +6,7 @@ Library work lives in :mod:`ros_nodes`; these commands parse options and report.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import click
@@ -32,8 +33,10 @@ def record_cmd(topics: tuple[str, ...], output: Path, regex: str | None, all_top
     Uses ROS_DOMAIN_ID and ROS_AUTOMATIC_DISCOVERY_RANGE from the environment.
     """
     from ros_nodes.errors import RosNodesError
+    from ros_nodes.launch import with_fastdds_defaults
     from ros_nodes.recorder import StopFlag, TopicRequest, record
 
+    with_fastdds_defaults(os.environ)
     stop = StopFlag()
     stop.install()
     try:
@@ -62,9 +65,11 @@ def play_cmd(recording: Path, rate: float, afap: bool, loop: bool, topics: tuple
              no_clock: bool, wait_subscribers: int) -> None:
     """Publish RECORDING again (raw CDR, recorded types and QoS, with /clock)."""
     from ros_nodes.errors import RosNodesError
+    from ros_nodes.launch import with_fastdds_defaults
     from ros_nodes.player import play
     from ros_nodes.recorder import StopFlag
 
+    with_fastdds_defaults(os.environ)  # prompt final acknowledgements (50 ms heartbeat)
     stop = StopFlag()
     stop.install()
     try:
