@@ -39,8 +39,10 @@ class FmuForceVehicle:
         self.slave.step(dt, forces)
 
     def wheel_motion(self) -> tuple[NDArray, NDArray]:
-        z, vz = self.slave.get_outputs()
-        return z.copy(), vz.copy()
+        z, vz = self.slave.get_outputs()  # views of one buffer: one copy keeps both
+        out = np.concatenate((z, vz))
+        n = z.size
+        return out[:n], out[n:]
 
     def car_accelerations(self) -> NDArray:
         return self.slave.car_accelerations()

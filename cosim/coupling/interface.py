@@ -8,7 +8,7 @@ compression under the wheel's static load and ``r`` the rail-top irregularity.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,11 +42,23 @@ class ContactInterface:
     def on_bridge(self, x: NDArray) -> NDArray:
         """Indices of the wheels on the bridge solver's rails (elsewhere: rigid ground)."""
         lo, hi = self.bridge_extent
-        return np.flatnonzero((x >= lo) & (x <= hi))
+        return ((x >= lo) & (x <= hi)).nonzero()[0]
 
     def positions(self, time: float) -> NDArray:
         """Wheel positions along the track at ``time``, m from the bridge start."""
         return self.front_position(time) - self.wheels.offsets
+
+    def path(self, times: Sequence[float]) -> tuple[NDArray, NDArray]:
+        """Wheel positions (k, n) at each of ``times`` and the irregularity under them (k, n).
+
+        Row by row the same numbers as :meth:`positions` and :meth:`rail_top` (a profile is a
+        pointwise function of position and rail), in one vectorised evaluation.
+        """
+        fronts = np.array([self.front_position(t) for t in times], dtype=float)
+        x = fronts[:, None] - self.wheels.offsets
+        rails = np.broadcast_to(self.wheels.rails, x.shape).ravel()
+        r = np.asarray(self.irregularity(x.ravel(), rails), dtype=float)
+        return x, r.reshape(x.shape)
 
     def rail_top(self, x: NDArray) -> NDArray:
         """Irregularity under each wheel at positions ``x`` (m)."""

@@ -44,6 +44,12 @@ class Observer(Protocol):
     ) -> None: ...
 
 
+PATH_BLOCK = 256
+"""Steps whose wheel positions and irregularity are evaluated in one vectorised call: the
+prescribed motion does not depend on the coupling, and one call for 256 steps costs about as
+much as two single ones."""
+
+
 @dataclass(frozen=True)
 class LoopSettings:
     dt: float
@@ -70,18 +76,18 @@ def run_loop(
     static = interface.wheels.static_loads
     forces = static.copy()
     previous = static.copy()
-    for step in range(settings.n_steps):
-        time = step * dt
-        x = interface.positions(time + dt)
-        r = interface.rail_top(x)
-        if settings.extrapolation == "linear" and step > 0:
-            guess = np.maximum(2.0 * forces - previous, 0.0)
-        else:
-            guess = forces
-        result = scheme.advance(step, time, dt, x, r, guess)
-        previous, forces = forces, result.forces
-        for observer in observers:
-            observer.record(step + 1, time + dt, x, result, bridge, vehicle)
-        if progress is not None:
-            progress(step + 1)
+    linear = settings.extrapolation == "linear"
+    for first in range(0, settings.n_steps, PATH_BLOCK):
+        steps = range(first, min(first + PATH_BLOCK, settings.n_steps))
+        # the wheels' positions and the rail profile under them for a block of steps at once
+        xs, rs = interface.path([step * dt + dt for step in steps])
+        for x, r, step in zip(xs, rs, steps, strict=True):
+            time = step * dt
+            guess = np.maximum(2.0 * forces - previous, 0.0) if linear and step > 0 else forces
+            result = scheme.advance(step, time, dt, x, r, guess)
+            previous, forces = forces, result.forces
+            for observer in observers:
+                observer.record(step + 1, time + dt, x, result, bridge, vehicle)
+            if progress is not None:
+                progress(step + 1)
     return settings.n_steps
