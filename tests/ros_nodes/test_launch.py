@@ -169,3 +169,22 @@ def test_sample_record_shape() -> None:
     assert isinstance(s, Sample)
     assert s.t == DT
     assert set(s.points) == set(COMPONENTS)
+
+
+def test_isolated_env_sets_the_fastdds_profile_unless_one_is_named() -> None:
+    import xml.etree.ElementTree as ET
+
+    from ros_nodes.launch import FASTDDS_PROFILES, isolated_env
+
+    env = isolated_env(42, base={"ROS_STATIC_PEERS": "10.0.0.1"})
+    assert env["ROS_DOMAIN_ID"] == "42"
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert "ROS_STATIC_PEERS" not in env
+    assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == str(FASTDDS_PROFILES)
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    period = ET.parse(FASTDDS_PROFILES).find(".//f:heartbeatPeriod", ns)
+    assert period is not None
+    assert (int(period.findtext("f:sec", namespaces=ns)),
+            int(period.findtext("f:nanosec", namespaces=ns))) == (0, 50_000_000)
+    mine = isolated_env(42, base={"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_profiles.xml"})
+    assert mine["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/etc/my_profiles.xml"
