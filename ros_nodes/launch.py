@@ -29,6 +29,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping, MutableMapping, Sequence
 from dataclasses import dataclass
@@ -185,6 +186,18 @@ def _simulation_child(
     queue.put(summary)
 
 
+def _sigterm_as_interrupt() -> signal.Handlers | None:
+    """In the main thread, while SIGTERM has its default action (kill at once, leaving the
+    children running and the recorder's file open), make it raise KeyboardInterrupt like
+    SIGINT; return the handler to restore, or None when nothing was changed."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return None
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    return signal.SIG_DFL
+
+
 @dataclass
 class RosRunResult:
     """What run_with_ros produced."""
@@ -249,6 +262,7 @@ def run_with_ros(
     failure: str | None = None
     recorder: RecorderProcess | None = None
     code = 0
+    previous_sigterm = _sigterm_as_interrupt()
     try:
         # the child imports and builds its node while the recorder starts; it publishes
         # nothing before the recorder's subscriptions have matched
@@ -275,12 +289,18 @@ def run_with_ros(
             summary = queue.get()
         if child.exitcode != 0 or summary is None:
             failure = f"simulation process exited with code {child.exitcode}"
+    except KeyboardInterrupt:
+        failure = "interrupted (SIGINT/SIGTERM)"
     finally:
-        if child.is_alive():
-            child.terminate()
-            child.join(10.0)
-        if recorder is not None:
-            code = recorder.stop()
+        try:
+            if child.is_alive():
+                child.terminate()  # SIGTERM: the node waits for its acknowledgements, exits
+                child.join(15.0)
+            if recorder is not None:
+                code = recorder.stop()
+        finally:
+            if previous_sigterm is not None:
+                signal.signal(signal.SIGTERM, previous_sigterm)
     if code != 0:
         failure = (failure + "; " if failure else "") + f"recorder exited with code {code}"
     if failure:

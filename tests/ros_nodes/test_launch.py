@@ -5,6 +5,8 @@ from __future__ import annotations
 import functools
 import os
 import signal
+import subprocess
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -49,6 +51,40 @@ class SelfInterruptingSource(SineSource):
                 os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(5.0)  # the KeyboardInterrupt arrives here at the latest
             yield sample
+
+
+class AnnouncingSource(SineSource):
+    """Writes PUBLISHING on stderr when sample ``announce_at`` is due (the run is under way)."""
+
+    def __init__(self, announce_at: int, **kwargs: object) -> None:
+        super().__init__(**kwargs)
+        self.announce_at = announce_at
+
+    def __iter__(self) -> Iterator[Sample]:
+        for i, sample in enumerate(super().__iter__()):
+            if i == self.announce_at:
+                sys.stderr.write("PUBLISHING\n")
+                sys.stderr.flush()
+            yield sample
+
+
+_CALLER = """
+import functools, sys
+from pathlib import Path
+from ros_nodes.errors import LaunchError
+from ros_nodes.launch import run_with_ros
+from ros_nodes.sim_node import SimulationConfig
+from tests.ros_nodes.test_launch import COMPONENTS, DT, AnnouncingSource
+
+if __name__ == "__main__":
+    factory = functools.partial(AnnouncingSource, int(sys.argv[2]), components=COMPONENTS,
+                                dt=DT, n_steps=60_000)
+    try:
+        run_with_ros(factory, Path(sys.argv[1]), config=SimulationConfig(real_time_factor=1.0))
+    except LaunchError as exc:
+        sys.stderr.write(f"LaunchError: {exc}\\n")
+        sys.exit(3)
+"""
 
 
 def _summary_counts(path: Path) -> dict[str, int]:
@@ -188,3 +224,32 @@ def test_isolated_env_sets_the_fastdds_profile_unless_one_is_named() -> None:
             int(period.findtext("f:nanosec", namespaces=ns))) == (0, 50_000_000)
     mine = isolated_env(42, base={"FASTRTPS_DEFAULT_PROFILES_FILE": "/etc/my_profiles.xml"})
     assert mine["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/etc/my_profiles.xml"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_signal_to_the_caller_stops_both_processes_and_closes_the_mcap(
+    tmp_path: Path, signum: signal.Signals
+) -> None:
+    root = Path(__file__).resolve().parents[2]
+    path = tmp_path / "caller.mcap"
+    announce_at = 50
+    # a 60 s run paced at real time; the caller is stopped once it is under way
+    proc = subprocess.Popen([sys.executable, "-c", _CALLER, str(path), str(announce_at)],
+                            cwd=root, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            stdin=subprocess.DEVNULL)
+    assert proc.stderr is not None
+    lines = []
+    while not lines or lines[-1] != b"PUBLISHING\n":
+        line = proc.stderr.readline()
+        assert line, b"".join(lines).decode()
+        lines.append(line)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3, err.decode()
+    assert "interrupted (SIGINT/SIGTERM)" in err.decode() and "caller.mcap" in err.decode()
+    counts = _summary_counts(path)
+    stamps = _stamps_per_topic(path)
+    assert set(counts) == {"/clock", "/bridge/point_1/imu", "/bridge/point_2/imu"}
+    for topic, n in counts.items():
+        assert announce_at <= n < 60_000, topic  # what was published before the signal
+        assert stamps[topic] == [round((i + 1) * DT * 1e9) for i in range(n)], topic
