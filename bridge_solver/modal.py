@@ -206,7 +206,7 @@ class ModalStepper:
         self._phi_obs = np.where((obs >= 0)[:, None], basis.phi[np.maximum(obs, 0)], 0.0)
         self._state = np.zeros((3, m))
         self._load = np.zeros(m)
-        self._psi_cache: tuple[NDArray, bytes, NDArray, bytes, NDArray] | None = None
+        self._psi_cache: tuple | None = None
         self._rows_node: NDArray[np.int64] | None = None
         self._rows = np.zeros((0, 4, m))
         log.info(
@@ -251,13 +251,24 @@ class ModalStepper:
         and goes through the full check.
         """
         c = self._psi_cache
-        if c is not None and _same(c[0], c[1], x) and _same(c[2], c[3], rail):
-            return c[4]
+        if c is not None:
+            if x is c[5] and rail is c[6]:
+                # the caller's arrays of the last miss (the master passes the same ones all
+                # step): only their contents can have changed
+                if x.shape == c[0].shape and x.tobytes() == c[1] and rail.tobytes() == c[3]:
+                    return c[4]
+            elif _same(c[0], c[1], x) and _same(c[2], c[3], rail):
+                return c[4]
+        x_in, rail_in = x, rail
         x, rail = self._rails.check(x, rail)
         where, rows = self._contacts(x, rail)
         psi = np.einsum("ckm,ck->cm", rows, where.weights)
         x, rail = x.copy(), rail.copy()
-        self._psi_cache = (x, x.tobytes(), rail, rail.tobytes(), psi)
+        x_bytes, rail_bytes = x.tobytes(), rail.tobytes()
+        same_in = _same(x, x_bytes, x_in) and _same(rail, rail_bytes, rail_in)
+        self._psi_cache = (
+            x, x_bytes, rail, rail_bytes, psi, *((x_in, rail_in) if same_in else (None, None))
+        )
         return psi
 
     def modal_load(self, x: NDArray, rail: NDArray, force: NDArray) -> NDArray[np.float64]:

@@ -155,6 +155,7 @@ class ImplicitScheme(_Scheme):
                 self.bridge.contact_flexibility(*contacts) if active.size else np.zeros((0, 0))
             )
             flexibility.set_step(active, g_rail)
+            context = NewtonContext(flexibility, np.zeros(0))
         forces = guess
         predicted = None
         for iteration in range(1, self.max_iterations + 1):
@@ -169,7 +170,8 @@ class ImplicitScheme(_Scheme):
                 self.acceleration.window_done()
                 return StepResult(forces, delta, z, vz, w_rail, iteration, self.force_measure.norm)
             if self._newton:
-                self.acceleration.context = NewtonContext(flexibility, tangent)
+                context.tangent = tangent
+                self.acceleration.context = context
             # contact forces cannot pull: a proposal below zero means the contact opens
             new_forces = np.maximum(self.acceleration.update(forces, h), 0.0)
             # Penetration expected for the new forces: from the sides' flexibility where it is
