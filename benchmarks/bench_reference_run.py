@@ -4,15 +4,16 @@ Runs ``scenarios/shinkansen-viaduct.toml`` (16-car train, 128 wheels, 3-block fr
 modal bridge, implicit scheme with interface Newton, dt = 1 ms) through the runner without ROS,
 MCAP or report, ``--repeat`` times, and prints per run the loop's wall time (results.h5
 ``wall_time_s``: no bridge assembly, eigen solution or FMU build), the simulated time, their
-ratio (issue 5 asks for <= 0.5) and microseconds per step; then the median ratio. With
-``--profile`` one more run under cProfile prints the functions with the largest own time
-(profiling slows the loop; read the shares, not the absolute times).
+ratio (issue 5 asks for <= 0.5) and microseconds per step; then the median ratio. Then a
+shorter run under cProfile (``--profile-time`` simulated seconds with the train entering the
+bridge, the expensive part) prints the functions with the largest own time: profiling slows
+the loop, so read the shares, not the absolute times (``--profile-time 0`` skips it).
 
 The machine is shared and has 2 cores: run it with one BLAS thread (faster for the small
 matrices of the loop) and compare ratios of runs made at the same time:
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_reference_run.py [--repeat 3]
-        [--profile] [--sim-time 2.0]
+        [--profile-time 1.0] [--top 25] [--sim-time 2.0]
 """
 
 from __future__ import annotations
@@ -55,8 +56,11 @@ def run_once(data: dict) -> tuple[float, float, int]:
     return wall, sim, steps
 
 
-def profile(data: dict, top: int) -> None:
-    """One run under cProfile; the ``top`` functions by own time."""
+def profile(sim_time: float, top: int) -> None:
+    """A ``sim_time`` run with the train entering the bridge under cProfile; the ``top``
+    functions by own time."""
+    data = reference(sim_time)
+    data["motion"]["start_position"] = -22.0  # first axle 2 m before the rails' transition
     scenario = parse_scenario(data, REFERENCE, base_dir=SCENARIOS)
     with tempfile.TemporaryDirectory() as tmp:
         prof = cProfile.Profile()
@@ -71,8 +75,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="timed runs (median reported)")
     parser.add_argument("--sim-time", type=float, default=None, help="shorten the run (s)")
-    parser.add_argument("--profile", action="store_true", help="one more run under cProfile")
-    parser.add_argument("--top", type=int, default=25, help="functions listed by --profile")
+    parser.add_argument(
+        "--profile-time", type=float, default=1.0, help="simulated s under cProfile (0: none)"
+    )
+    parser.add_argument("--top", type=int, default=25, help="functions listed by the profile")
     args = parser.parse_args()
     data = reference(args.sim_time)
     print(f"== {REFERENCE}: loop wall time per simulated time (no ROS, no report)")
@@ -88,9 +94,9 @@ def main() -> None:
         )
     if ratios:
         print(f"median wall/sim over {len(ratios)} run(s): {statistics.median(ratios):.3f}")
-    if args.profile:
-        print("\n== top costs by own time (cProfile run)")
-        profile(data, args.top)
+    if args.profile_time > 0:
+        print(f"\n== top costs by own time (cProfile, {args.profile_time} s entering the bridge)")
+        profile(args.profile_time, args.top)
 
 
 if __name__ == "__main__":
