@@ -186,14 +186,15 @@ class RailInterpolator:
         np.minimum(key, self._key_hi, out=key)
         key += rail * self._shift
         i = np.searchsorted(self._keys, key, side="right") - 1
-        xi = (key - self._key0[i]) * self._inv_h[i]
+        # take() gathers the same rows as fancy indexing, with less overhead per call
+        xi = (key - self._key0.take(i)) * self._inv_h.take(i)
         powers = np.empty((xi.size, 4))
         powers[:, 0] = 1.0
         powers[:, 1] = xi
         np.multiply(xi, xi, out=powers[:, 2])
         np.multiply(powers[:, 2], xi, out=powers[:, 3])
-        weights = np.einsum("ck,ckj->cj", powers, self._coef[i])
-        return ContactInterpolation(i, weights, self._is_elem[i])
+        weights = np.einsum("ck,ckj->cj", powers, self._coef.take(i, axis=0))
+        return ContactInterpolation(i, weights, self._is_elem.take(i))
 
     def dofs(self, where: ContactInterpolation) -> NDArray[np.int64]:
         """(n, 4) model DOFs of the weights (0 where the weight is zero for a fixed DOF)."""

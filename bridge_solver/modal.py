@@ -232,7 +232,7 @@ class ModalStepper:
         where = self._rails.locate_checked(x, rail)
         node = where.node
         if self._rows_node is None or self._rows_node.shape != node.shape:
-            self._rows = self._blocks[node]
+            self._rows = self._blocks.take(node, axis=0)
             self._rows_node = node.copy()
         else:
             changed = node != self._rows_node
