@@ -117,7 +117,8 @@ def play(
         clock_pub = None
         if publish_clock and "/clock" not in infos:
             clock_pub = node.create_publisher(Clock, "/clock", lossless_qos())
-        _wait(pubs, wait_subscribers, match_timeout_s)
+        waited = dict(pubs) if clock_pub is None else {**pubs, "/clock": clock_pub}
+        _wait(waited, wait_subscribers, match_timeout_s, should_stop)
         wall0 = time.monotonic()
         try:
             while not should_stop():
@@ -145,11 +146,13 @@ def play(
     return summary
 
 
-def _wait(pubs: dict, need: int, timeout_s: float) -> None:
+def _wait(pubs: dict, need: int, timeout_s: float, should_stop: Callable[[], bool]) -> None:
     if need <= 0:
         return
     deadline = time.monotonic() + timeout_s
     while any(p.get_subscription_count() < need for p in pubs.values()):
+        if should_stop():  # Ctrl-C while waiting: play nothing
+            return
         if time.monotonic() > deadline:
             missing = [t for t, p in pubs.items() if p.get_subscription_count() < need]
             raise RosGraphError(f"no {need} subscriber(s) after {timeout_s} s on {missing}")

@@ -211,3 +211,30 @@ def test_paced_without_rate_never_sleeps() -> None:
                      sleep=clock.sleep))
     assert [m.log_time_ns for m in out] == [0, 10**9, 2 * 10**9]
     assert clock.sleeps == []
+
+
+@requires_rclpy
+def test_clock_from_log_times_when_none_was_recorded(tmp_path: Path, ros_domain: int) -> None:
+    from ros_nodes.launch import run_with_ros
+    from ros_nodes.reader import iter_raw
+    from ros_nodes.source import SineSource
+
+    imu = "/bridge/point_1/imu"
+    no_clock = tmp_path / "imu-only.mcap"
+    factory = functools.partial(SineSource, COMPONENTS, dt=DT, n_steps=200)
+    run_with_ros(factory, no_clock, topics=[imu])
+    original = list(iter_raw(no_clock))
+    assert {m.topic for m in original} == {imu}
+
+    replay = tmp_path / "replay.mcap"
+    rec = _start_recorder(replay)
+    try:
+        player = _play(no_clock, "--afap")
+        _, err = player.communicate(timeout=120)
+    finally:
+        _stop_recorder(rec)
+    assert player.returncode == 0, err.decode()
+    played = _by_topic(replay)
+    assert played[imu] == [m.data for m in original]
+    # one Clock before each message, carrying that message's recorded log time
+    assert _clock_ns(played["/clock"]) == [m.log_time_ns for m in original]
