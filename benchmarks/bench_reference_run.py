@@ -6,8 +6,9 @@ MCAP or report, ``--repeat`` times, and prints per run the loop's wall time (res
 ``wall_time_s``: no bridge assembly, eigen solution or FMU build), the simulated time, their
 ratio (issue 5 asks for <= 0.5) and microseconds per step; then the median ratio. Then a
 shorter run under cProfile (``--profile-time`` simulated seconds with the train entering the
-bridge, the expensive part) prints the functions with the largest own time: profiling slows
-the loop, so read the shares, not the absolute times (``--profile-time 0`` skips it).
+bridge, the expensive part; only the loop is profiled) prints the functions with the largest
+own and cumulative time: profiling slows the loop, so read the shares, not the absolute times
+(``--profile-time 0`` skips it).
 
 The machine is shared and has 2 cores: run it with one BLAS thread (faster for the small
 matrices of the loop) and compare ratios of runs made at the same time:
@@ -25,10 +26,12 @@ import statistics
 import tempfile
 import tomllib
 from pathlib import Path
+from unittest import mock
 
 import h5py
 
-from cosim.runner import run_scenario
+from cosim import runner
+from cosim.coupling.loop import run_loop
 from cosim.scenario import parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -48,7 +51,7 @@ def run_once(data: dict) -> tuple[float, float, int]:
     """Loop wall time (s), simulated time (s) and steps of one run."""
     scenario = parse_scenario(data, REFERENCE, base_dir=SCENARIOS)
     with tempfile.TemporaryDirectory() as tmp:
-        outcome = run_scenario(scenario, Path(tmp) / "run", report=False)
+        outcome = runner.run_scenario(scenario, Path(tmp) / "run", report=False)
         with h5py.File(outcome.results, "r") as f:
             wall = float(f.attrs["wall_time_s"])
             steps = int(f.attrs["steps_completed"])
@@ -57,18 +60,26 @@ def run_once(data: dict) -> tuple[float, float, int]:
 
 
 def profile(sim_time: float, top: int) -> None:
-    """A ``sim_time`` run with the train entering the bridge under cProfile; the ``top``
-    functions by own time."""
+    """A ``sim_time`` run with the train entering the bridge, its loop under cProfile (the
+    runner's build steps are left out); the ``top`` functions by own time, then by
+    cumulative time."""
     data = reference(sim_time)
     data["motion"]["start_position"] = -22.0  # first axle 2 m before the rails' transition
     scenario = parse_scenario(data, REFERENCE, base_dir=SCENARIOS)
-    with tempfile.TemporaryDirectory() as tmp:
-        prof = cProfile.Profile()
+    prof = cProfile.Profile()
+
+    def profiled_loop(*args, **kwargs):
         prof.enable()
-        run_scenario(scenario, Path(tmp) / "run", report=False)
-        prof.disable()
+        try:
+            return run_loop(*args, **kwargs)
+        finally:
+            prof.disable()
+
+    with tempfile.TemporaryDirectory() as tmp, mock.patch.object(runner, "run_loop", profiled_loop):
+        runner.run_scenario(scenario, Path(tmp) / "run", report=False)
     stats = pstats.Stats(prof)
     stats.sort_stats("tottime").print_stats(top)
+    stats.sort_stats("cumulative").print_stats(top)
 
 
 def main() -> None:
