@@ -169,7 +169,7 @@ class RailInterpolator:
             msg = f"contacts: rail index in [{rail.min()}, {rail.max()}], model has {self.n_rails}"
             raise LoadError(msg)
         # a sum is finite iff every term is (short of overflow near 1e308): one scalar test
-        total = float(x.sum()) + (0.0 if force is None else float(np.sum(force)))
+        total = float(np.add.reduce(x)) + (0.0 if force is None else float(np.sum(force)))
         if not math.isfinite(total):
             msg = "contacts: positions x and forces must be finite"
             raise LoadError(msg)

@@ -278,7 +278,7 @@ class ModalStepper:
         if f.shape != (psi.shape[0],):
             msg = f"contacts: force {f.shape} must have the shape of x ({psi.shape[0]},)"
             raise LoadError(msg)
-        if not math.isfinite(float(f.sum())):
+        if not math.isfinite(float(np.add.reduce(f))):
             raise LoadError("contacts: positions x and forces must be finite")
         return f @ psi
 

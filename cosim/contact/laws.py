@@ -49,7 +49,7 @@ def _positive(name: str, value: ArrayLike) -> NDArray[np.float64]:
 def _penetration(delta: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(delta, dtype=float)
     # a sum is finite iff every term is (short of overflow, which the full test then clears)
-    if not math.isfinite(float(arr.sum())) and not np.all(np.isfinite(arr)):
+    if not math.isfinite(float(np.add.reduce(arr, axis=None))) and not np.all(np.isfinite(arr)):
         bad = np.flatnonzero(~np.isfinite(arr.ravel()))
         msg = f"penetration delta is not finite at wheel index(es) {bad.tolist()}"
         raise ContactError(msg)

@@ -84,13 +84,9 @@ class ContactLossRecorder:
         shape = self.static_loads.shape
         # Cheap tests every step (shapes, one finite sum, the smallest force); the full
         # validation, which names the wheels at fault, only when one of them fails.
-        f_min = float(f.min()) if f.size else math.inf
-        if (
-            f.shape != shape
-            or d.shape != shape
-            or not math.isfinite(float(f.sum()) + float(d.sum()))
-            or f_min < 0.0
-        ):
+        f_min = float(np.minimum.reduce(f, axis=None)) if f.size else math.inf
+        total = float(np.add.reduce(f, axis=None)) + float(np.add.reduce(d, axis=None))
+        if f.shape != shape or d.shape != shape or not math.isfinite(total) or f_min < 0.0:
             self._validate(time, f, d)
         if self._last_time is not None and not time > self._last_time:
             msg = f"contact-loss recorder: time {time} does not increase (last {self._last_time})"

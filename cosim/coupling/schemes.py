@@ -100,7 +100,7 @@ class _Scheme:
     @staticmethod
     def _check_finite(delta: NDArray, time: float) -> None:
         # a sum is finite iff every term is (short of overflow): one scalar test per step
-        if not math.isfinite(float(delta.sum())) and not np.all(np.isfinite(delta)):
+        if not math.isfinite(float(np.add.reduce(delta))) and not np.all(np.isfinite(delta)):
             bad = int(np.flatnonzero(~np.isfinite(delta))[0])
             raise CouplingError(
                 f"non-finite wheel or rail displacement at t = {time:.6f} s, wheel {bad + 1}"
