@@ -227,7 +227,7 @@ def test_fmu_without_state_runs_explicitly_with_a_warning(
     with caplog.at_level(logging.WARNING, logger="cosim.runner"):
         outcome, res = _run(data, tmp_path / "run")
     assert outcome.error is None and res["scheme"] == "gauss-seidel"
-    assert "cannot roll back (canGetAndSetFMUstate is false)" in caplog.text
+    assert "cannot roll back" in caplog.text and "canGetAndSetFMUstate" in caplog.text
 
 
 def test_fmu_without_state_and_forced_implicit_is_refused(
