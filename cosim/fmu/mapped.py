@@ -16,33 +16,27 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import shutil
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
     fmi2FMUstate,
 )
 from numpy.typing import NDArray
 
 from cosim.fmu.capabilities import capabilities
 from cosim.fmu.errors import FmuCallError, FmuError
+from cosim.fmu.fmi2_base import Fmi2Base
 from cosim.fmu.mapping import Port, ResolvedMapping
 
 __all__ = ["FmuOutputError", "MappedSlave", "open_slave"]
 
 log = logging.getLogger(__name__)
-
-_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING}
 
 
 class FmuOutputError(FmuError):
@@ -70,7 +64,7 @@ class _Buffer:
         }
 
 
-class MappedSlave:
+class MappedSlave(Fmi2Base):
     """One initialised instance of a vehicle FMU described by a resolved mapping.
 
     Args:
@@ -118,21 +112,7 @@ class MappedSlave:
         for f in (self._set_real, self._get_real, self._do_step):
             f.restype = ctypes.c_int
         self.time = start_time
-        try:
-            self._call(
-                "fmi2SetupExperiment",
-                0,
-                ctypes.c_double(0.0),
-                ctypes.c_double(start_time),
-                0,
-                ctypes.c_double(0.0),
-            )
-            self.set_parameters(parameters or {})
-            self._call("fmi2EnterInitializationMode")
-            self._call("fmi2ExitInitializationMode")
-        except BaseException:
-            self.close()
-            raise
+        self._initialise(start_time, parameters or {})
 
     # ------------------------------------------------------------------ plumbing
 
@@ -168,56 +148,7 @@ class MappedSlave:
         self._unzip = extract(str(self.path))
         return cs
 
-    def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(env: Any, instance: Any, status: int, category: Any, message: Any) -> None:
-            text = (message or b"").decode("utf-8", "replace")
-            self.messages.append(text)
-            log.log(_LEVELS.get(status, logging.ERROR), "%s: %s", self.instance, text)
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        return cb
-
-    def _check(self, status: int, function: str) -> None:
-        """The chokepoint: FmuCallError for error, fatal or an illegal status."""
-        if status > 1:
-            messages = list(self.messages)
-            self.messages.clear()
-            raise FmuCallError(function, status, self.instance, messages)
-
-    def _call(self, function: str, *args: Any) -> None:
-        self.messages.clear()
-        self._check(getattr(self._fmu.dll, function)(self._c, *args), function)
-
-    def _cleanup_dir(self) -> None:
-        if self._unzip:
-            shutil.rmtree(self._unzip, ignore_errors=True)
-            self._unzip = ""
-
     # ------------------------------------------------------------------ values
-
-    def set_parameters(self, values: Mapping[str, float]) -> None:
-        """Set Real / Integer / Boolean variables by name."""
-        unknown = sorted(set(values) - set(self._vars))
-        if unknown:
-            msg = f"{self.path}: no variable named {', '.join(map(repr, unknown))}"
-            raise FmuError(msg)
-        for name, value in values.items():
-            v = self._vars[name]
-            vr = (ctypes.c_uint * 1)(v.valueReference)
-            if v.type in ("Integer", "Boolean"):
-                if float(value) != int(value):
-                    msg = f"{self.path}: {name} = {value!r} must be an integer"
-                    raise FmuError(msg)
-                fn = "fmi2SetInteger" if v.type == "Integer" else "fmi2SetBoolean"
-                self._call(fn, vr, 1, (ctypes.c_int * 1)(int(value)))
-            elif v.type == "Real":
-                self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
-            else:
-                msg = f"{self.path}: {name} is of type {v.type}; cannot set it"
-                raise FmuError(msg)
 
     def read(self, role: str) -> NDArray[np.float64]:
         """Values of a mapped role in SI (slow path: geometry, checks)."""
@@ -326,22 +257,6 @@ class MappedSlave:
         return jac * (po.scale / pi.scale)
 
     # ------------------------------------------------------------------ lifetime
-
-    def close(self) -> None:
-        """Terminate, free the instance and remove the extracted files (idempotent)."""
-        if self._c is not None:
-            try:
-                self._fmu.dll.fmi2Terminate(self._c)
-                self._fmu.freeInstance()
-            finally:
-                self._c = None
-                self._cleanup_dir()
-
-    def __enter__(self) -> MappedSlave:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def open_slave(

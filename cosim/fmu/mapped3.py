@@ -26,7 +26,8 @@ from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 from numpy.typing import NDArray
 
 from cosim.fmu.errors import FmuCallError, FmuError
-from cosim.fmu.mapped import _LEVELS, MappedSlave
+from cosim.fmu.fmi2_base import LEVELS as _LEVELS
+from cosim.fmu.mapped import MappedSlave
 from cosim.fmu.mapping import ResolvedMapping
 
 __all__ = ["MappedSlave3"]

@@ -12,26 +12,21 @@ from __future__ import annotations
 import ctypes
 import logging
 import re
-import shutil
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import numpy as np
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi2 import (
     FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
     fmi2FMUstate,
 )
 from numpy.typing import NDArray
 
 from cosim.fmu.errors import FmuCallError, FmuError
+from cosim.fmu.fmi2_base import Fmi2Base
 
 __all__ = ["VehicleSlave"]
 
@@ -39,7 +34,6 @@ log = logging.getLogger(__name__)
 
 _WHEEL = re.compile(r"^wheel\[(\d+)\]\.(F|z|vz|x|y|F_static)$")
 _CAR = re.compile(r"^car\[(\d+)\]\.(az|az_front|az_rear)$")
-_LEVELS = {0: logging.DEBUG, 1: logging.WARNING, 2: logging.WARNING}
 
 
 def _indexed(names: dict[str, Any], kind: str, n: int, where: str) -> list[Any]:
@@ -53,7 +47,7 @@ def _indexed(names: dict[str, Any], kind: str, n: int, where: str) -> list[Any]:
     return [names[name] for name in wanted]
 
 
-class VehicleSlave:
+class VehicleSlave(Fmi2Base):
     """One instance of a force-driven vehicle FMU, initialised and ready to step.
 
     Args:
@@ -147,79 +141,9 @@ class VehicleSlave:
         self._get_state = dll.fmi2GetFMUstate
         self._set_state = dll.fmi2SetFMUstate
         self.time = start_time
-        try:
-            self._call(
-                "fmi2SetupExperiment",
-                0,
-                ctypes.c_double(0.0),
-                ctypes.c_double(start_time),
-                0,
-                ctypes.c_double(0.0),
-            )
-            self.set_parameters(parameters or {})
-            self._call("fmi2EnterInitializationMode")
-            self._call("fmi2ExitInitializationMode")
-        except BaseException:
-            self.close()
-            raise
+        self._initialise(start_time, parameters or {})
 
-    # ------------------------------------------------------------------ plumbing
-
-    def _make_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(
-            env: Any,
-            instance: bytes | None,
-            status: int,
-            category: bytes | None,
-            message: bytes | None,
-        ) -> None:
-            text = (message or b"").decode("utf-8", "replace")
-            self.messages.append(text)
-            log.log(_LEVELS.get(status, logging.ERROR), "%s: %s", self.instance, text)
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        return cb
-
-    def _check(self, status: int, function: str) -> None:
-        """The chokepoint: raise FmuCallError for error, fatal or an illegal status."""
-        if status > 1:
-            messages = list(self.messages)
-            self.messages.clear()
-            raise FmuCallError(function, status, self.instance, messages)
-
-    def _call(self, function: str, *args: Any) -> None:
-        self.messages.clear()
-        self._check(getattr(self._fmu.dll, function)(self._c, *args), function)
-
-    def _cleanup_dir(self) -> None:
-        if self._unzip:
-            shutil.rmtree(self._unzip, ignore_errors=True)
-            self._unzip = ""
-
-    # ------------------------------------------------------------------ parameters
-
-    def set_parameters(self, values: Mapping[str, float]) -> None:
-        """Set Real / Integer variables by name (parameters before initialisation)."""
-        unknown = sorted(set(values) - set(self._vars))
-        if unknown:
-            msg = f"{self.path}: no variable named {', '.join(map(repr, unknown))}"
-            raise FmuError(msg)
-        for name, value in values.items():
-            v = self._vars[name]
-            vr = (ctypes.c_uint * 1)(v.valueReference)
-            if v.type == "Integer":
-                if float(value) != int(value):
-                    msg = f"{name} = {value!r} must be an integer"
-                    raise FmuError(msg)
-                self._call("fmi2SetInteger", vr, 1, (ctypes.c_int * 1)(int(value)))
-            elif v.type == "Real":
-                self._call("fmi2SetReal", vr, 1, (ctypes.c_double * 1)(float(value)))
-            else:
-                msg = f"{name} is of type {v.type}; only Real and Integer parameters are set"
-                raise FmuError(msg)
+    # ------------------------------------------------------------------ values
 
     def get_real(self, names: list[str]) -> NDArray[np.float64]:
         """Values of Real variables by name (slow path: for parameters and checks)."""
@@ -346,34 +270,3 @@ class VehicleSlave:
         return self.step_sensitivity(dt)[0]
 
     # ------------------------------------------------------------------ lifetime
-
-    @property
-    def component(self) -> Any:
-        """The ``fmi2Component`` pointer (for extra C symbols of the built-in train)."""
-        return self._c
-
-    @property
-    def dll(self) -> ctypes.CDLL:
-        """The loaded FMU binary."""
-        return self._fmu.dll
-
-    def close(self) -> None:
-        """Terminate, free the instance and remove the extracted files (idempotent)."""
-        if self._c is not None:
-            try:
-                self._fmu.dll.fmi2Terminate(self._c)
-                self._fmu.freeInstance()
-            finally:
-                self._c = None
-                self._cleanup_dir()
-
-    def __enter__(self) -> VehicleSlave:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
