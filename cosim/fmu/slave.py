@@ -268,5 +268,3 @@ class VehicleSlave(Fmi2Base):
     def compliance(self, dt: float) -> NDArray[np.float64]:
         """``S[i, j] = d z_i(t+dt) / d F_j(t+dt)`` of the next step (m/N)."""
         return self.step_sensitivity(dt)[0]
-
-    # ------------------------------------------------------------------ lifetime
