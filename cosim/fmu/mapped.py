@@ -256,8 +256,6 @@ class MappedSlave(Fmi2Base):
             jac[:, j] = res[:]
         return jac * (po.scale / pi.scale)
 
-    # ------------------------------------------------------------------ lifetime
-
 
 def open_slave(
     fmu_path: Path | str,
