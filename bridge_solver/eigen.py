@@ -218,6 +218,15 @@ def modal_analysis(
 ) -> EigenResult:
     """Eigen solution of ``model`` with participation, effective masses and mode kinds."""
     freq, phi = solve_eigen(model.K, model.M, n_modes, sigma, use_cholmod)
+    return classify_basis(model, freq, phi)
+
+
+def classify_basis(
+    model: BridgeModel, frequencies_hz: NDArray[np.float64], phi: NDArray[np.float64]
+) -> EigenResult:
+    """Participation, effective masses and kinds of given M-normalised modes of ``model``
+    (e.g. a modal stepper's basis)."""
+    freq = frequencies_hz
     r = influence_vectors(model.node_xyz, model.node_dofs, model.M)
     Mr = model.M @ r
     gamma = phi.T @ Mr
@@ -296,3 +305,14 @@ def plot_modes(
         plt.close(fig)
         written.append(path)
     return written
+
+
+def first_vertical_bending_hz(res: EigenResult, min_ratio: float = 0.1) -> float | None:
+    """Frequency of the first "vertical bending" mode carrying at least ``min_ratio`` of the
+    vertical mass (local slab and rail modes carry little), or None."""
+    for f, kind, ratio in zip(
+        res.frequencies_hz, res.kinds, res.effective_mass_ratio[:, 2], strict=True
+    ):
+        if kind == "vertical bending" and ratio >= min_ratio:
+            return float(f)
+    return None

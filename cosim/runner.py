@@ -105,7 +105,15 @@ def run_scenario(
             "n_bridge_dof": model.n_dof,
         }
         if hasattr(bridge, "basis"):
-            metadata["n_modes"] = int(bridge.basis.omega.size)
+            from bridge_solver.eigen import classify_basis, first_vertical_bending_hz
+
+            basis = bridge.basis
+            metadata["n_modes"] = int(basis.omega.size)
+            bending = first_vertical_bending_hz(
+                classify_basis(model, basis.frequencies_hz, basis.phi)
+            )
+            if bending is not None:
+                metadata["first_vertical_bending_hz"] = bending
         recorder = ResultsRecorder(
             run_dir / "results.h5",
             n_steps,

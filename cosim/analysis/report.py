@@ -82,6 +82,11 @@ def summarise(results: Path, lowpass_hz: float | None = 40.0) -> dict:
             "max_load_reduction": float(f["contact/load_reduction_max"][()].max(initial=0.0)),
             "speed_m_s": float(f.attrs.get("speed", float("nan"))),
             "axle_passing_frequency_hz": float(f.attrs.get("speed", float("nan"))) / AXLE_SPACING,
+            "first_vertical_bending_hz": (
+                float(f.attrs["first_vertical_bending_hz"])
+                if "first_vertical_bending_hz" in f.attrs
+                else None
+            ),
             "rms_window": "rms_gal: whole record; rms_gal_passage: train on the bridge "
             "(first axle enters to last axle leaves)",
             "lowpass_hz": lowpass_hz,
@@ -125,7 +130,13 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
         f"(max {summary['max_iterations']}).",
         "",
         f"Axle-passing frequency v / {AXLE_SPACING:g} m = "
-        f"{summary['axle_passing_frequency_hz']:.1f} Hz.",
+        f"{summary['axle_passing_frequency_hz']:.1f} Hz (red in the spectra)"
+        + (
+            f"; first vertical bending mode of the bridge model "
+            f"{summary['first_vertical_bending_hz']:.2f} Hz (green)."
+            if summary["first_vertical_bending_hz"] is not None
+            else "."
+        ),
         "",
         "## Vertical acceleration at the observation points",
         "",
@@ -159,6 +170,8 @@ def write_report(results: Path, out_dir: Path, lowpass_hz: float | None = 40.0) 
             freq, amp = amplitude_spectrum(a, fs)
             ax2.plot(freq, amp / 0.01, lw=0.7)
             ax2.axvline(summary["axle_passing_frequency_hz"], color="r", ls="--", lw=0.7)
+            if summary["first_vertical_bending_hz"] is not None:
+                ax2.axvline(summary["first_vertical_bending_hz"], color="g", ls="--", lw=0.7)
             ax2.set(xlim=(0, min(100, fs / 2)), xlabel="frequency (Hz)", ylabel="Gal")
             fig.tight_layout()
             fig.savefig(fig_dir / f"{name}.png", dpi=110)

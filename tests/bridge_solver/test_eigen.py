@@ -164,3 +164,18 @@ def test_bad_mode_count() -> None:
     model = simply_supported_beam(20.0, 1.0e10, 1.0e4, n_elements=4)
     with pytest.raises(EigenError, match=r"n_modes = 100, must be in \[1, 7\]"):
         solve_eigen(model.K, model.M, 100)
+
+
+def test_first_vertical_bending_of_a_modal_basis() -> None:
+    # Simply supported beam: f1 = (pi / (2 L^2)) sqrt(EI / m) (Euler-Bernoulli closed form).
+    from bridge_solver.eigen import classify_basis, first_vertical_bending_hz
+    from bridge_solver.modal import compute_modes
+
+    span, EI, m = 24.0, 5.0e10, 1.5e4
+    model = simply_supported_beam(span, EI, m, n_elements=48)
+    basis = compute_modes(model, max_modes=6)
+    f1 = np.pi / (2 * span**2) * np.sqrt(EI / m)
+    result = classify_basis(model, basis.frequencies_hz, basis.phi)
+    assert first_vertical_bending_hz(result) == pytest.approx(f1, rel=5e-3)
+    # a threshold no mode reaches gives None rather than a wrong mode
+    assert first_vertical_bending_hz(result, min_ratio=1.01) is None
