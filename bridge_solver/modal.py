@@ -271,6 +271,10 @@ class ModalStepper:
         )
         return psi
 
+    def mode_shapes(self, x: NDArray, rail: NDArray) -> NDArray[np.float64]:
+        """Mode shapes at the contacts ``(x, rail)``: ``N Phi`` (n_contacts, n_modes)."""
+        return self._psi(np.asarray(x, dtype=float), np.asarray(rail)).copy()
+
     def modal_load(self, x: NDArray, rail: NDArray, force: NDArray) -> NDArray[np.float64]:
         """Modal forces Phi^T N^T f (m,) of ``force`` at ``(x, rail)``."""
         psi = self._psi(x, rail)

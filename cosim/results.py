@@ -82,9 +82,21 @@ class ResultsRecorder:
         self.losses = ContactLossRecorder(wheels.static_loads)
         self.completed = 0
 
-    def set_initial(self, x0: NDArray, penetration0: NDArray) -> None:
+    def set_initial(
+        self,
+        x0: NDArray,
+        penetration0: NDArray,
+        forces0: NDArray | None = None,
+        bridge: BridgeStepper | None = None,
+    ) -> None:
+        """The state at t = 0 (step 0): positions, penetrations, forces, bridge response."""
         self.position[0] = x0
         self.penetration[0] = penetration0
+        if forces0 is not None:
+            self.force[0] = forces0
+        if bridge is not None and self.points:
+            d, v, a = bridge.observe()
+            self.obs[0, 0], self.obs[1, 0], self.obs[2, 0] = d, v, a
 
     def record(
         self,

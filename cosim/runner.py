@@ -81,11 +81,12 @@ def run_scenario(
     integ = scenario.integrator
     model = build_bridge(scenario)
     bridge = build_stepper(scenario, model, integ)
-    vehicle = open_vehicle(scenario, integ, vehicle_fmu_path(scenario))
+    fmu = vehicle_fmu_path(scenario)
+    vehicle = open_vehicle(scenario, integ, fmu)
     try:
         wheels = vehicle.wheels
         interface, motion = build_interface(scenario, wheels, model)
-        _require_start_off_the_bridge(interface)
+        initial_forces = _initial_forces(scenario, vehicle, bridge, interface, fmu)
         n_steps = step_count(scenario, motion, wheels, model.length)
         scheme = _scheme(scenario, vehicle, bridge, interface, lambda t: float(motion.speed(t)))
         metadata = {
@@ -126,9 +127,11 @@ def run_scenario(
         recorder.set_initial(
             interface.positions(0.0),
             np.zeros(wheels.n) if displacement_driven else interface.delta0,
+            initial_forces,
+            bridge,
         )
         log.info("run %s: %d steps of %g s, %d wheels", scenario.name, n_steps, integ.dt, wheels.n)
-        settings = LoopSettings(integ.dt, n_steps, scenario.coupling.extrapolation)
+        settings = LoopSettings(integ.dt, n_steps, scenario.coupling.extrapolation, initial_forces)
         error: BaseException | None = None
         status = "completed"
         started = _time.perf_counter()
@@ -233,10 +236,16 @@ def _scheme(scenario: Scenario, vehicle, bridge, interface, speed=None):
     )
 
 
-def _require_start_off_the_bridge(interface: ContactInterface) -> None:
-    """Starting on the bridge needs its static state under the train (not implemented yet)."""
-    if interface.on_bridge(interface.positions(0.0)).size:
+def _initial_forces(scenario: Scenario, vehicle, bridge, interface: ContactInterface, fmu):
+    """Wheel forces at t = 0: the static loads on rigid track, or, for a train that starts on
+    the bridge or its transitions, those of the coupled static state both sides are put in."""
+    if not interface.on_bridge(interface.positions(0.0)).size:
+        return interface.wheels.static_loads.copy()
+    if getattr(vehicle, "port", "force-driven") != "force-driven":
         raise NotImplementedYetError(
-            "motion.start_position (a train starting on the bridge or its transitions)",
+            "motion.start_position on the bridge with a displacement-driven vehicle",
             float(interface.front_position(0.0)),
         )
+    from cosim.static_start import start_on_bridge
+
+    return start_on_bridge(scenario, vehicle, bridge, interface, fmu)

@@ -56,6 +56,8 @@ class LoopSettings:
     n_steps: int
     extrapolation: str = "linear"
     """Force predictor: "constant" (last forces) or "linear" (two last steps)."""
+    initial_forces: NDArray | None = None
+    """Wheel forces at t = 0 (None: the static wheel loads on rigid track)."""
 
 
 def run_loop(
@@ -73,9 +75,13 @@ def run_loop(
     completed step, so results written so far stay valid.
     """
     dt = settings.dt
-    static = interface.wheels.static_loads
-    forces = static.copy()
-    previous = static.copy()
+    start = (
+        interface.wheels.static_loads
+        if settings.initial_forces is None
+        else settings.initial_forces
+    )
+    forces = start.copy()
+    previous = start.copy()
     linear = settings.extrapolation == "linear"
     for first in range(0, settings.n_steps, PATH_BLOCK):
         steps = range(first, min(first + PATH_BLOCK, settings.n_steps))

@@ -922,3 +922,34 @@ FMI2_Export void cosim_train_get_state(fmi2Component c, double* u, double* v, do
     memcpy(v, T->s.v, sizeof T->s.v);
     memcpy(a, T->s.a, sizeof T->s.a);
 }
+
+/* Start at rest from a static displacement u (17N, about the equilibrium on rigid track) with
+   wheel forces F (8N, N): the master's coupled static state of a train standing on a deflected
+   bridge. v = 0 and a = M^-1 (B (F - F0) - K u), which is 0 when u is the static solution.
+   Returns 0, or 1 before initialisation or for non-finite values (nothing is changed then). */
+FMI2_Export int cosim_train_set_static_state(fmi2Component c, const double* u, const double* F) {
+    Train* T = (Train*)c;
+    if (T->s.mode != MODE_STEP) return 1;
+    for (int i = 0; i < N_DOF; i++)
+        if (!isfinite(u[i])) return 1;
+    for (int i = 0; i < N_WHEEL; i++)
+        if (!isfinite(F[i])) return 1;
+    ensure_model(T);
+    memcpy(T->s.u, u, sizeof T->s.u);
+    memset(T->s.v, 0, sizeof T->s.v);
+    for (int i = 0; i < N_WHEEL; i++) T->s.Fin[i] = T->s.Fprev[i] = F[i];
+    for (int i = 0; i < N_DOF; i++) {
+        double ku = 0.0;
+        for (int e = T->row_ptr[i]; e < T->row_ptr[i + 1]; e++) ku += T->kval[e] * u[T->col[e]];
+        T->s.a[i] = -ku;
+    }
+    for (int k = 0; k < N_CARS; k++)
+        for (int i = 0; i < N_DOF_CAR; i++) {
+            double f = 0.0;
+            for (int j = 0; j < N_WHEEL_CAR; j++)
+                f += T->Bc[i * N_WHEEL_CAR + j] * (F[k * N_WHEEL_CAR + j] - T->F0);
+            T->s.a[k * N_DOF_CAR + i] += f;
+        }
+    for (int i = 0; i < N_DOF; i++) T->s.a[i] /= T->Mg[i];
+    return 0;
+}
