@@ -137,6 +137,24 @@ def build_stepper(scenario: Scenario, model: BridgeModel, integrator: Integrator
         model,
         integrator.dt,
         integrator.alpha,
-        rayleigh_frequencies_hz=b.rayleigh_frequencies_hz,
+        rayleigh_frequencies_hz=rayleigh_frequencies(scenario, model),
         damping_ratio=b.damping_ratio,
     )
+
+
+def rayleigh_frequencies(scenario: Scenario, model: BridgeModel) -> tuple[float, float] | None:
+    """The two frequencies the full-order Rayleigh damping is fitted at: the scenario's, or
+    the model's first mode and the modal cut-off frequency (the band the run resolves)."""
+    b = scenario.bridge
+    if b.rayleigh_frequencies_hz is not None or b.damping_ratio == 0.0:
+        return b.rayleigh_frequencies_hz
+    from bridge_solver.modal import compute_modes
+
+    f1 = float(compute_modes(model, max_modes=1).frequencies_hz[0])
+    if not f1 < b.modes.cutoff_hz:
+        raise ScenarioError(
+            "bridge",
+            [("bridge.modes.cutoff_hz", f"= {b.modes.cutoff_hz}: must exceed the first mode "
+              f"({f1:.3g} Hz) to fit Rayleigh damping; or give rayleigh_frequencies_hz")],
+        )  # fmt: skip
+    return (f1, b.modes.cutoff_hz)
