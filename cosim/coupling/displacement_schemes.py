@@ -26,7 +26,7 @@ from cosim.coupling.convergence import AbsRelMeasure
 from cosim.coupling.errors import ConvergenceError, CouplingError
 from cosim.coupling.flexibility import DenseFlexibility
 from cosim.coupling.interface import ContactInterface
-from cosim.coupling.schemes import StepResult
+from cosim.coupling.schemes import StepResult, require_rollback
 from cosim.coupling.sides import DisplacementDrivenVehicle
 
 __all__ = [
@@ -123,11 +123,7 @@ class DisplacementImplicitScheme(_DisplacementScheme):
         alpha: float,
     ) -> None:
         super().__init__(vehicle, bridge, interface, speed)
-        if not vehicle.can_rollback:
-            raise CouplingError(
-                "the implicit scheme needs fmi2GetFMUstate/SetFMUstate: this vehicle FMU "
-                "cannot roll back; use coupling.scheme = 'jacobi' or 'gauss-seidel'"
-            )
+        require_rollback(vehicle)
         self.acceleration = acceleration
         self.force_measure = force_measure
         self.displacement_measure = displacement_measure

@@ -107,6 +107,15 @@ class _Scheme:
             )
 
 
+def require_rollback(vehicle) -> None:
+    """Implicit coupling repeats steps: refuse a vehicle FMU that cannot restore its state."""
+    if not vehicle.can_rollback:
+        raise CouplingError(
+            "the implicit scheme needs fmi2GetFMUstate/SetFMUstate: this vehicle FMU "
+            "cannot roll back; use coupling.scheme = 'jacobi' or 'gauss-seidel'"
+        )
+
+
 class ImplicitScheme(_Scheme):
     """Iterate each step to convergence (needs save/restore on both sides)."""
 
@@ -123,11 +132,7 @@ class ImplicitScheme(_Scheme):
         max_iterations: int,
     ) -> None:
         super().__init__(vehicle, bridge, interface)
-        if not vehicle.can_rollback:
-            raise CouplingError(
-                "the implicit scheme needs fmi2GetFMUstate/SetFMUstate: this vehicle FMU "
-                "cannot roll back; use coupling.scheme = 'jacobi' or 'gauss-seidel'"
-            )
+        require_rollback(vehicle)
         self.acceleration = acceleration
         self.force_measure = force_measure
         self.displacement_measure = displacement_measure
@@ -151,9 +156,7 @@ class ImplicitScheme(_Scheme):
         flexibility = None
         if self._newton:
             flexibility = self._flexibility(dt)
-            g_rail = (
-                self.bridge.contact_flexibility(*contacts) if active.size else np.zeros((0, 0))
-            )
+            g_rail = self.bridge.contact_flexibility(*contacts) if active.size else np.zeros((0, 0))
             flexibility.set_step(active, g_rail)
             context = NewtonContext(flexibility, np.zeros(0))
         forces = guess
