@@ -4,8 +4,10 @@ The generalised problem ``K phi = omega^2 M phi`` is solved by shift-invert Lanc
 (``scipy.sparse.linalg.eigsh`` with ``sigma``) about a shift just below zero, so the lowest
 modes converge first and rigid-body modes (if any) do not make ``K - sigma M`` singular. When
 scikit-sparse is importable, CHOLMOD factorises ``K - sigma M`` (positive definite for
-``sigma < 0``); otherwise eigsh's own sparse LU is used. Modes are scaled to
-``phi^T M phi = 1``.
+``sigma < 0``); otherwise SuperLU does, in its symmetric mode (minimum degree on ``A^T + A``,
+diagonal pivots: see :func:`shift_invert_operator`), which on the solid viaduct has 2.5-3 times
+less fill than eigsh's own ``splu`` (COLAMD with partial pivoting), so both the factorisation
+and each of Lanczos' solves are that much faster. Modes are scaled to ``phi^T M phi = 1``.
 
 Mode kinds come from two measures per mode (see :func:`classify_modes`):
 
@@ -43,6 +45,7 @@ __all__ = [
     "modal_analysis",
     "plot_modes",
     "result_records",
+    "shift_invert_operator",
     "solve_eigen",
 ]
 
@@ -60,6 +63,48 @@ def _cholmod_opinv(A: sparse.spmatrix) -> sla.LinearOperator | None:
         return None
     factor = cholesky(sparse.csc_matrix(A))
     return sla.LinearOperator(A.shape, matvec=factor, dtype=float)
+
+
+def _superlu_opinv(A: sparse.spmatrix) -> sla.LinearOperator:
+    """``A^-1`` for a symmetric positive definite ``A`` from SuperLU in its symmetric mode.
+
+    A fill-reducing ordering of ``A^T + A`` applied symmetrically, and the diagonal taken as
+    pivot (``diag_pivot_thresh=0``): no pivoting is needed for positive definite matrices, and
+    row interchanges would spoil the symmetric ordering (COLAMD with partial pivoting, eigsh's
+    default, gives 2.5 times the fill on the 0.5 m solid viaduct: 44.6 M against 17.5 M).
+    """
+    csc = sparse.csc_matrix(A)
+    try:
+        lu = sla.splu(
+            csc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )  # fmt: skip
+    except RuntimeError:  # a zero diagonal pivot: not positive definite, pivot after all
+        lu = sla.splu(csc)
+    return sla.LinearOperator(A.shape, matvec=lu.solve, matmat=lu.solve, dtype=float)
+
+
+def shift_invert_operator(
+    K: sparse.spmatrix, M: sparse.spmatrix, sigma: float, use_cholmod: bool | None = None
+) -> tuple[sla.LinearOperator, str]:
+    """``(K - sigma M)^-1`` for eigsh's ``OPinv`` and the name of the factorisation used.
+
+    CHOLMOD when scikit-sparse is importable (and ``use_cholmod`` is not False), else SuperLU in
+    symmetric mode (:func:`_superlu_opinv`). Both assume ``K - sigma M`` positive definite: K
+    positive semi-definite and ``sigma < 0``, or K positive definite and ``sigma <= 0``.
+
+    Raises:
+        EigenError: ``use_cholmod=True`` but scikit-sparse is not importable.
+    """
+    A = (K - sigma * M).tocsc()
+    if use_cholmod is not False:
+        opinv = _cholmod_opinv(A)
+        if opinv is not None:
+            return opinv, "CHOLMOD"
+        if use_cholmod:
+            msg = "use_cholmod=True but scikit-sparse (sksparse.cholmod) is not importable"
+            raise EigenError(msg)
+    return _superlu_opinv(A), "SuperLU (symmetric mode)"
 
 
 def solve_eigen(
@@ -86,12 +131,12 @@ def solve_eigen(
         raise EigenError(msg)
     shift = -((2 * np.pi * 0.01) ** 2) if sigma is None else float(sigma)
     t0 = time.perf_counter()
-    opinv = None
-    if use_cholmod is not False and shift < 0:
-        opinv = _cholmod_opinv((K - shift * M).tocsc())
-        if opinv is None and use_cholmod:
-            msg = "use_cholmod=True but scikit-sparse (sksparse.cholmod) is not importable"
-            raise EigenError(msg)
+    opinv, backend = None, "eigsh's SuperLU"
+    if shift < 0:
+        opinv, backend = shift_invert_operator(K, M, shift, use_cholmod)
+    elif use_cholmod:
+        msg = f"use_cholmod=True needs sigma < 0 (K - sigma M positive definite), got {shift}"
+        raise EigenError(msg)
     try:
         w2, phi = sla.eigsh(K, k=n_modes, M=M, sigma=shift, which="LM", OPinv=opinv)
     except (sla.ArpackNoConvergence, sla.ArpackError, RuntimeError) as exc:
@@ -103,8 +148,7 @@ def solve_eigen(
     freq = np.sqrt(np.maximum(w2, 0.0)) / (2 * np.pi)
     log.info(
         "eigen: %d modes of %d DOFs, %.3f-%.3f Hz in %.2f s (%s)",
-        n_modes, n, freq[0], freq[-1], time.perf_counter() - t0,
-        "CHOLMOD" if opinv is not None else "SuperLU",
+        n_modes, n, freq[0], freq[-1], time.perf_counter() - t0, backend,
     )  # fmt: skip
     return freq, phi
 

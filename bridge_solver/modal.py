@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.sparse import linalg as spla
 
 from bridge_solver.damping import modal_damping_ratios
+from bridge_solver.eigen import shift_invert_operator
 from bridge_solver.errors import EigenError, IntegratorError, LoadError
 from bridge_solver.hht import DiagonalHHT, HHTParameters
 from bridge_solver.loads import ContactInterpolation, RailInterpolator
@@ -64,7 +65,13 @@ def _eig(model: BridgeModel, k: int) -> tuple[NDArray, NDArray]:
         K, M = model.K.toarray(), model.M.toarray()
         lam, phi = scipy.linalg.eigh(K, M, subset_by_index=(0, k - 1))
     else:
-        lam, phi = spla.eigsh(model.K.tocsc(), k=k, M=model.M.tocsc(), sigma=0.0, which="LM")
+        # K itself is factorised (sigma = 0): positive definite for a model without mechanisms.
+        # SuperLU only (not CHOLMOD even when importable), so a basis, and the mode cache
+        # holding it, does not depend on what happens to be installed.
+        opinv, _ = shift_invert_operator(model.K, model.M, 0.0, use_cholmod=False)
+        lam, phi = spla.eigsh(
+            model.K.tocsc(), k=k, M=model.M.tocsc(), sigma=0.0, which="LM", OPinv=opinv
+        )
     order = np.argsort(lam)
     return lam[order], phi[:, order]
 
@@ -74,7 +81,8 @@ def compute_modes(
 ) -> ModalBasis:
     """The lowest modes of ``model``: all up to ``cutoff_hz`` and/or at most ``max_modes``.
 
-    Shift-invert Lanczos about 0 (``scipy.sparse.linalg.eigsh``), dense for small models; with a
+    Shift-invert Lanczos about 0 (``scipy.sparse.linalg.eigsh`` on SuperLU's symmetric-mode
+    factor of K, :func:`bridge_solver.eigen.shift_invert_operator`), dense for small models; with a
     cut-off the number requested doubles until a mode above it is found.
     """
     n = model.n_dof

@@ -20,7 +20,7 @@ from bridge_solver.model import BridgeModel
 
 log = logging.getLogger(__name__)
 
-FORMAT = "modes-v1"
+FORMAT = "modes-v2"  # v2: K factorised by SuperLU in symmetric mode (round-off differs)
 
 
 def default_cache_dir() -> Path:

@@ -179,3 +179,39 @@ def test_first_vertical_bending_of_a_modal_basis() -> None:
     assert first_vertical_bending_hz(result) == pytest.approx(f1, rel=5e-3)
     # a threshold no mode reaches gives None rather than a wrong mode
     assert first_vertical_bending_hz(result, min_ratio=1.01) is None
+
+
+def _count_below(K, M, lam: float) -> int:
+    """Eigenvalues of (K, M) below ``lam`` by Sylvester's law of inertia: the negative pivots of
+    a symmetric LDL^T of K - lam M (SuperLU without row interchanges: U = D L^T)."""
+    from scipy import sparse
+    from scipy.sparse import linalg as sla
+
+    lu = sla.splu(
+        sparse.csc_matrix(K - lam * M), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        options={"SymmetricMode": True},
+    )  # fmt: skip
+    assert np.array_equal(lu.perm_r, lu.perm_c)  # symmetric permutation: inertia is valid
+    return int(np.sum(lu.U.diagonal() < 0))
+
+
+def test_symmetric_superlu_shift_invert_matches_eigsh_and_misses_no_mode() -> None:
+    # Independent reference: eigsh with its own factorisation (splu, COLAMD, partial pivoting)
+    # on the 3-block frame viaduct with rails (13.5k DOFs); and a Sturm count (inertia of
+    # K - lam M) between the last two modes, which any missed or repeated mode would change.
+    from scipy.sparse import linalg as sla
+
+    from bridge_solver.models.viaduct_frame import frame_viaduct
+
+    model = frame_viaduct()
+    K, M, k = model.K.tocsc(), model.M.tocsc(), 60
+    f, phi = solve_eigen(K, M, k)
+    sigma = -((2 * np.pi * 0.01) ** 2)  # solve_eigen's default shift
+    w2_ref = np.sort(sla.eigsh(K, k=k, M=M, sigma=sigma, which="LM")[0])
+    np.testing.assert_allclose(f, np.sqrt(w2_ref) / (2 * np.pi), rtol=1e-8)
+    w2 = (2 * np.pi * f) ** 2
+    assert _count_below(K, M, 0.5 * (w2[-2] + w2[-1])) == k - 1
+    np.testing.assert_allclose(phi.T @ (M @ phi), np.eye(k), atol=1e-9)
+    Kphi = K @ phi
+    residual = np.linalg.norm(Kphi - (M @ phi) * w2, axis=0) / np.linalg.norm(Kphi, axis=0)
+    assert residual.max() < 1e-8
