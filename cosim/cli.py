@@ -39,8 +39,13 @@ Examples:
     epilog=EXAMPLES,
 )
 @click.version_option(__version__, "-V", "--version", prog_name="cosim")
-def cli() -> None:
+@click.option("-v", "--verbose", count=True, help="Log progress (-v) or details (-vv).")
+def cli(verbose: int) -> None:
     """Co-simulation of train-bridge interaction: vehicle FMU + FE bridge, ROS 2 / MCAP sensors."""
+    import logging
+
+    level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
 
 
 @cli.command(epilog="\b\nExample:\n  cosim validate scenarios/shinkansen-viaduct.toml")

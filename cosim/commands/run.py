@@ -90,6 +90,12 @@ def run_cmd(
 
     text = scenario.read_text()
     use_ros = loaded.output.mcap if ros is None else ros
+    if not quiet:
+        click.echo(
+            "building the bridge model, the train FMU and the modal basis (the first run of a "
+            "bridge solves its eigenproblem, a minute or two; cached afterwards)",
+            err=True,
+        )
     try:
         if use_ros:
             outcome = _run_with_ros(loaded, out, text)
