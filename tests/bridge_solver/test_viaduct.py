@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bridge_solver.eigen import EigenResult, modal_analysis
+from bridge_solver.eigen import EigenResult, first_vertical_bending_hz, modal_analysis
 from bridge_solver.elements.hex8 import hex8_volume
 from bridge_solver.errors import ModelError
 from bridge_solver.models.viaduct_design import ViaductDesign, bridge_length
@@ -38,11 +38,9 @@ def solid_modes() -> EigenResult:
 
 def _first_vertical_bending(res: EigenResult) -> float:
     """First mode classified vertical bending with at least 10 % of the mass moving in z."""
-    for f, kind, ratio in zip(res.frequencies_hz, res.kinds, res.effective_mass_ratio, strict=True):
-        if kind == "vertical bending" and ratio[2] >= 0.1:
-            return float(f)
-    msg = "no vertical bending mode with 10 % effective mass in z among the computed modes"
-    raise AssertionError(msg)
+    f = first_vertical_bending_hz(res, min_ratio=0.1)
+    assert f is not None, "no vertical bending mode with 10 % effective mass in z"
+    return f
 
 
 @pytest.mark.parametrize("which", ["frame_modes", "solid_modes"])
