@@ -2,10 +2,12 @@
 
 Prints the build/assembly time, the factorisation time of the HHT effective matrix, the time of
 one full-order HHT-alpha step, and the time for 200 modes by shift-invert Lanczos
-(``bridge_solver.eigen.solve_eigen``: CHOLMOD when scikit-sparse is importable, else SuperLU).
-Not collected by pytest.
+(``bridge_solver.eigen.solve_eigen``: CHOLMOD when scikit-sparse is importable, else SuperLU in
+symmetric mode), with the worst relative residual ``|K phi - omega^2 M phi| / |K phi|``. With
+``--eigsh-default`` also plain ``eigsh`` with its own ``splu`` (COLAMD, partial pivoting; about
+9 minutes at 0.4 m) for comparison. Not collected by pytest.
 
-Usage: .venv/bin/python benchmarks/bench_solid_viaduct.py [mesh_size_m] [n_modes]
+Usage: .venv/bin/python benchmarks/bench_solid_viaduct.py [mesh_size_m] [n_modes] [--eigsh-default]
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 import time
 
 import numpy as np
+from scipy.sparse import linalg as sla
 
 from bridge_solver.eigen import solve_eigen
 from bridge_solver.full import FullOrderStepper
@@ -24,13 +27,14 @@ def _backend() -> str:
     try:
         import sksparse.cholmod  # noqa: F401  # type: ignore[import-not-found]
     except ImportError:
-        return "SuperLU (scikit-sparse not installed)"
+        return "SuperLU symmetric mode (scikit-sparse not installed)"
     return "CHOLMOD"
 
 
 def main() -> None:
-    mesh_size = float(sys.argv[1]) if len(sys.argv) > 1 else 0.4
-    n_modes = int(sys.argv[2]) if len(sys.argv) > 2 else 200
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    mesh_size = float(args[0]) if args else 0.4
+    n_modes = int(args[1]) if len(args) > 1 else 200
     t0 = time.perf_counter()
     model = solid_viaduct(mesh_size=mesh_size)
     t_build = time.perf_counter() - t0
@@ -52,10 +56,24 @@ def main() -> None:
     print(f"  one full-order HHT step: {(time.perf_counter() - t0) / n_steps * 1e3:.1f} ms")
     del stepper
     t0 = time.perf_counter()
-    freq, _ = solve_eigen(model.K, model.M, n_modes)
+    freq, phi = solve_eigen(model.K, model.M, n_modes)
+    t_eig = time.perf_counter() - t0
+    w2 = (2 * np.pi * freq) ** 2
+    k_phi = model.K @ phi
+    res = np.linalg.norm(k_phi - (model.M @ phi) * w2, axis=0) / np.linalg.norm(k_phi, axis=0)
     print(f"  {n_modes} modes, shift-invert eigsh ({_backend()}): "
-          f"{time.perf_counter() - t0:.1f} s; {freq[0]:.3f} .. {freq[-1]:.2f} Hz")  # fmt: skip
+          f"{t_eig:.1f} s; {freq[0]:.3f} .. {freq[-1]:.2f} Hz; "
+          f"max residual {res.max():.1e}")  # fmt: skip
     print("  first modes (Hz): " + " ".join(f"{f:.3f}" for f in freq[:8]))
+    if "--eigsh-default" in sys.argv:
+        del phi, k_phi
+        sigma = -((2 * np.pi * 0.01) ** 2)  # solve_eigen's default shift
+        t0 = time.perf_counter()
+        w2_ref = np.sort(sla.eigsh(model.K.tocsc(), k=n_modes, M=model.M.tocsc(), sigma=sigma)[0])
+        f_ref = np.sqrt(w2_ref) / (2 * np.pi)
+        print(f"  {n_modes} modes, plain eigsh (its own splu: COLAMD, partial pivoting): "
+              f"{time.perf_counter() - t0:.1f} s; max relative frequency difference "
+              f"{np.abs(freq / f_ref - 1).max():.1e}")  # fmt: skip
 
 
 if __name__ == "__main__":
