@@ -120,10 +120,13 @@ def solve_eigen(
         K, M: stiffness and mass on the free DOFs (symmetric, M positive definite).
         n_modes: how many modes; must be below the number of DOFs.
         sigma: shift in (rad/s)^2; default ``-(2 pi 0.01 Hz)^2``, just below zero.
-        use_cholmod: force (True) or forbid (False) CHOLMOD; default: use it if importable.
+        use_cholmod: force (True, needs ``sigma < 0``) or forbid (False) CHOLMOD; default:
+            use it if importable. Without it, and for ``sigma < 0``, SuperLU in symmetric mode
+            (:func:`shift_invert_operator`); for ``sigma >= 0`` eigsh's own ``splu``.
 
     Raises:
-        EigenError: bad ``n_modes``, CHOLMOD requested but missing, or no convergence.
+        EigenError: bad ``n_modes``, CHOLMOD requested but missing or with ``sigma >= 0``, or
+            no convergence.
     """
     n = K.shape[0]
     if not 1 <= n_modes < n:

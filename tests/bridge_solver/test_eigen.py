@@ -164,6 +164,9 @@ def test_bad_mode_count() -> None:
     model = simply_supported_beam(20.0, 1.0e10, 1.0e4, n_elements=4)
     with pytest.raises(EigenError, match=r"n_modes = 100, must be in \[1, 7\]"):
         solve_eigen(model.K, model.M, 100)
+    # CHOLMOD factorises K - sigma M as positive definite: a shift >= 0 is refused by name
+    with pytest.raises(EigenError, match=r"use_cholmod=True needs sigma < 0"):
+        solve_eigen(model.K, model.M, 2, sigma=0.0, use_cholmod=True)
 
 
 def test_first_vertical_bending_of_a_modal_basis() -> None:
