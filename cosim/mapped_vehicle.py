@@ -184,9 +184,10 @@ class MappedForceVehicle(_MappedVehicle):
                 s = self.slave.directional_derivative("displacement", "force")
             else:
                 eps = 1e-4 * self.wheels.static_loads
-                s = self._finite_difference(
-                    dt, (self.wheels.static_loads,), (eps,), "displacement"
-                ) / eps[None, :]
+                s = (
+                    self._finite_difference(dt, (self.wheels.static_loads,), (eps,), "displacement")
+                    / eps[None, :]
+                )
             self._sensitivity[key] = s
         return self._sensitivity[key]
 
@@ -223,12 +224,15 @@ class MappedDisplacementVehicle(_MappedVehicle):
                 eps = 1e-6
                 n = self.wheels.n
                 zero = np.zeros(n)
-                k = self._finite_difference(
-                    dt,
-                    (zero, zero),
-                    (np.full(n, eps), np.full(n, velocity_gain * eps)),
-                    "contact_force",
-                ) / eps
+                k = (
+                    self._finite_difference(
+                        dt,
+                        (zero, zero),
+                        (np.full(n, eps), np.full(n, velocity_gain * eps)),
+                        "contact_force",
+                    )
+                    / eps
+                )
             self._sensitivity[key] = k
         return self._sensitivity[key]
 

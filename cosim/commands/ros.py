@@ -23,8 +23,13 @@ def _ros_error(exc: Exception) -> click.ClickException:
     "  cosim record --regex '^/bridge/' -o bridge.mcap\n  cosim record --all -o all.mcap",
 )
 @click.argument("topics", nargs=-1)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="MCAP file to create (never overwritten).")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="MCAP file to create (never overwritten).",
+)
 @click.option("--regex", help="Also record topics whose name matches this expression.")
 @click.option("--all", "all_topics", is_flag=True, help="Record every topic but /rosout etc.")
 def record_cmd(topics: tuple[str, ...], output: Path, regex: str | None, all_topics: bool) -> None:
@@ -40,10 +45,14 @@ def record_cmd(topics: tuple[str, ...], output: Path, regex: str | None, all_top
     stop = StopFlag()
     stop.install()
     try:
-        summary = record(output, [TopicRequest.parse(t) for t in topics], regex=regex,
-                         all_topics=all_topics, should_stop=stop,
-                         on_ready=lambda: click.echo(f"recording to {output}; Ctrl-C to stop",
-                                                     err=True))
+        summary = record(
+            output,
+            [TopicRequest.parse(t) for t in topics],
+            regex=regex,
+            all_topics=all_topics,
+            should_stop=stop,
+            on_ready=lambda: click.echo(f"recording to {output}; Ctrl-C to stop", err=True),
+        )
     except RosNodesError as exc:
         raise _ros_error(exc) from None
     for topic, count in summary.counts.items():
@@ -53,16 +62,33 @@ def record_cmd(topics: tuple[str, ...], output: Path, regex: str | None, all_top
 
 @click.command("play", epilog="\b\nExamples:\n  cosim play run.mcap --rate 2 --loop")
 @click.argument("recording", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--rate", default=1.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
-              help="Speed factor on the recorded log times.")
+@click.option(
+    "--rate",
+    default=1.0,
+    show_default=True,
+    type=click.FloatRange(min=0, min_open=True),
+    help="Speed factor on the recorded log times.",
+)
 @click.option("--afap", is_flag=True, help="As fast as possible (ignores --rate).")
 @click.option("--loop", is_flag=True, help="Start again at the end until Ctrl-C.")
 @click.option("--topic", "topics", multiple=True, help="Only these topics (repeatable).")
 @click.option("--no-clock", is_flag=True, help="Do not publish /clock.")
-@click.option("--wait-subscribers", default=0, show_default=True, type=click.IntRange(min=0),
-              help="Wait until every topic has this many subscribers.")
-def play_cmd(recording: Path, rate: float, afap: bool, loop: bool, topics: tuple[str, ...],
-             no_clock: bool, wait_subscribers: int) -> None:
+@click.option(
+    "--wait-subscribers",
+    default=0,
+    show_default=True,
+    type=click.IntRange(min=0),
+    help="Wait until every topic has this many subscribers.",
+)
+def play_cmd(
+    recording: Path,
+    rate: float,
+    afap: bool,
+    loop: bool,
+    topics: tuple[str, ...],
+    no_clock: bool,
+    wait_subscribers: int,
+) -> None:
     """Publish RECORDING again (raw CDR, recorded types and QoS, with /clock)."""
     from ros_nodes.errors import RosNodesError
     from ros_nodes.launch import with_fastdds_defaults
@@ -73,16 +99,24 @@ def play_cmd(recording: Path, rate: float, afap: bool, loop: bool, topics: tuple
     stop = StopFlag()
     stop.install()
     try:
-        summary = play(recording, rate=None if afap else rate, loop=loop,
-                       topics=list(topics) or None, publish_clock=not no_clock,
-                       wait_subscribers=wait_subscribers, should_stop=stop,
-                       on_loop=lambda k: click.echo(f"loop {k} done", err=True))
+        summary = play(
+            recording,
+            rate=None if afap else rate,
+            loop=loop,
+            topics=list(topics) or None,
+            publish_clock=not no_clock,
+            wait_subscribers=wait_subscribers,
+            should_stop=stop,
+            on_loop=lambda k: click.echo(f"loop {k} done", err=True),
+        )
     except RosNodesError as exc:
         raise _ros_error(exc) from None
     for topic, count in summary.published.items():
         click.echo(f"{topic}: {count}")
-    click.echo(f"{recording}: {summary.total} messages in {summary.wall_time_s:.3f} s, "
-               f"{summary.loops} complete loop(s)")
+    click.echo(
+        f"{recording}: {summary.total} messages in {summary.wall_time_s:.3f} s, "
+        f"{summary.loops} complete loop(s)"
+    )
 
 
 @click.command(
@@ -91,23 +125,55 @@ def play_cmd(recording: Path, rate: float, afap: bool, loop: bool, topics: tuple
     "  cosim analyze run.mcap --lowpass 40 --plots out/ --csv out/ --json",
 )
 @click.argument("recording", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--lowpass", "lowpass_hz", type=click.FloatRange(min=0, min_open=True),
-              help="Also report values after a zero-phase 4th-order Butterworth low-pass (Hz).")
-@click.option("--rms-window", "rms_window_s", type=click.FloatRange(min=0, min_open=True),
-              help="Max running RMS over this window (s) instead of the whole record.")
-@click.option("--gravity", type=click.Choice(["z", "mean", "none"]), default="z",
-              show_default=True, help="How gravity is removed (z: subtract 9.80665 on z).")
+@click.option(
+    "--lowpass",
+    "lowpass_hz",
+    type=click.FloatRange(min=0, min_open=True),
+    help="Also report values after a zero-phase 4th-order Butterworth low-pass (Hz).",
+)
+@click.option(
+    "--rms-window",
+    "rms_window_s",
+    type=click.FloatRange(min=0, min_open=True),
+    help="Max running RMS over this window (s) instead of the whole record.",
+)
+@click.option(
+    "--gravity",
+    type=click.Choice(["z", "mean", "none"]),
+    default="z",
+    show_default=True,
+    help="How gravity is removed (z: subtract 9.80665 on z).",
+)
 @click.option("--topic", "topics", multiple=True, help="Only these Imu topics (repeatable).")
-@click.option("--plots", type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for one PNG per sensor (time history, PSD, spectrogram).")
-@click.option("--csv", "csv_dir", type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for one CSV per sensor.")
-@click.option("--parquet", "parquet_dir", type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for one Parquet file per sensor (needs pyarrow).")
+@click.option(
+    "--plots",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for one PNG per sensor (time history, PSD, spectrogram).",
+)
+@click.option(
+    "--csv",
+    "csv_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for one CSV per sensor.",
+)
+@click.option(
+    "--parquet",
+    "parquet_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for one Parquet file per sensor (needs pyarrow).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
-def analyze_cmd(recording: Path, lowpass_hz: float | None, rms_window_s: float | None,
-                gravity: str, topics: tuple[str, ...], plots: Path | None,
-                csv_dir: Path | None, parquet_dir: Path | None, as_json: bool) -> None:
+def analyze_cmd(
+    recording: Path,
+    lowpass_hz: float | None,
+    rms_window_s: float | None,
+    gravity: str,
+    topics: tuple[str, ...],
+    plots: Path | None,
+    csv_dir: Path | None,
+    parquet_dir: Path | None,
+    as_json: bool,
+) -> None:
     """Per topic: count, rate, gaps; per Imu sensor: max/RMS in Gal, Welch PSD peaks."""
     from ros_nodes.analysis import AnalysisOptions, sensor_stats, summary_dict, topic_stats
     from ros_nodes.errors import RosNodesError
@@ -115,17 +181,19 @@ def analyze_cmd(recording: Path, lowpass_hz: float | None, rms_window_s: float |
     from ros_nodes.reader import iter_raw, read_imu, read_topics
 
     try:
-        options = AnalysisOptions(gravity=gravity, rms_window_s=rms_window_s,
-                                  lowpass_hz=lowpass_hz)
+        options = AnalysisOptions(gravity=gravity, rms_window_s=rms_window_s, lowpass_hz=lowpass_hz)
         series = read_imu(recording, list(topics) or None)
         stats = []
         imu_stamps = {t: s.stamp_ns for t, s in series.items()}
-        times: dict[str, list[int]] = {t.topic: [] for t in read_topics(recording)
-                                       if t.topic not in imu_stamps}
+        times: dict[str, list[int]] = {
+            t.topic: [] for t in read_topics(recording) if t.topic not in imu_stamps
+        }
         for m in iter_raw(recording, list(times)):
             times[m.topic].append(m.publish_time_ns)
-        for t, ts in {**{k: np.asarray(v, np.int64) for k, v in times.items()},
-                      **imu_stamps}.items():
+        for t, ts in {
+            **{k: np.asarray(v, np.int64) for k, v in times.items()},
+            **imu_stamps,
+        }.items():
             stats.append(topic_stats(t, ts, options.gap_factor))
         sensors, arrays = {}, {}
         for topic, s in series.items():
@@ -150,14 +218,20 @@ def analyze_cmd(recording: Path, lowpass_hz: float | None, rms_window_s: float |
     else:
         click.echo(f"{recording}  (gravity removed: {gravity}; 1 Gal = 0.01 m/s^2)")
         for t in sorted(stats, key=lambda x: x.topic):
-            click.echo(f"  {t.topic}: {t.count} msgs, {t.rate_hz:.1f} Hz, {t.gaps} gaps "
-                       f"(max {t.max_gap_s * 1e3:.1f} ms, ~{t.missing_estimate} missing)")
+            click.echo(
+                f"  {t.topic}: {t.count} msgs, {t.rate_hz:.1f} Hz, {t.gaps} gaps "
+                f"(max {t.max_gap_s * 1e3:.1f} ms, ~{t.missing_estimate} missing)"
+            )
         for topic, s in sensors.items():
-            line = (f"  {topic} [{s.frame_id}]: z max {s.max_abs_gal[2]:.3f} Gal, "
-                    f"RMS {s.rms_gal[2]:.3f} Gal ({s.rms_window})")
+            line = (
+                f"  {topic} [{s.frame_id}]: z max {s.max_abs_gal[2]:.3f} Gal, "
+                f"RMS {s.rms_gal[2]:.3f} Gal ({s.rms_window})"
+            )
             if s.lowpass_hz is not None:
-                line += (f"; low-pass {s.lowpass_hz:g} Hz: max {s.max_abs_gal_filtered[2]:.3f}, "
-                         f"RMS {s.rms_gal_filtered[2]:.3f} Gal")
+                line += (
+                    f"; low-pass {s.lowpass_hz:g} Hz: max {s.max_abs_gal_filtered[2]:.3f}, "
+                    f"RMS {s.rms_gal_filtered[2]:.3f} Gal"
+                )
             click.echo(line)
             peaks = ", ".join(f"{p['frequency_hz']:.2f} Hz" for p in s.psd_peaks_z)
             click.echo(f"    PSD peaks (z): {peaks}")
