@@ -5,7 +5,7 @@ The generalised problem ``K phi = omega^2 M phi`` is solved by shift-invert Lanc
 modes converge first and rigid-body modes (if any) do not make ``K - sigma M`` singular. When
 scikit-sparse is importable, CHOLMOD factorises ``K - sigma M`` (positive definite for
 ``sigma < 0``); otherwise SuperLU does, in its symmetric mode (minimum degree on ``A^T + A``,
-diagonal pivots: see :func:`shift_invert_operator`), which on the solid viaduct has 2.5-3 times
+diagonal pivots: see :func:`shift_invert_operator`), which on the solid viaduct has 2.4-2.6 times
 less fill than eigsh's own ``splu`` (COLAMD with partial pivoting), so both the factorisation
 and each of Lanczos' solves are that much faster. Modes are scaled to ``phi^T M phi = 1``.
 
