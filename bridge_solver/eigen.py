@@ -31,6 +31,7 @@ from scipy import sparse
 from scipy.sparse import linalg as sla
 
 from bridge_solver.errors import EigenError
+from bridge_solver.linalg import spd_lu
 from bridge_solver.model import BridgeModel
 
 log = logging.getLogger(__name__)
@@ -73,14 +74,7 @@ def _superlu_opinv(A: sparse.spmatrix) -> sla.LinearOperator:
     row interchanges would spoil the symmetric ordering (COLAMD with partial pivoting, eigsh's
     default, gives 2.5 times the fill on the 0.5 m solid viaduct: 44.6 M against 17.5 M).
     """
-    csc = sparse.csc_matrix(A)
-    try:
-        lu = sla.splu(
-            csc, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-            options={"SymmetricMode": True},
-        )  # fmt: skip
-    except RuntimeError:  # a zero diagonal pivot: not positive definite, pivot after all
-        lu = sla.splu(csc)
+    lu = spd_lu(A)
     return sla.LinearOperator(A.shape, matvec=lu.solve, matmat=lu.solve, dtype=float)
 
 

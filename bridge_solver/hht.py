@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy import sparse
-from scipy.sparse import linalg as spla
 
 from bridge_solver.damping import modal_damping_ratios
 from bridge_solver.errors import IntegratorError
+from bridge_solver.linalg import spd_lu
 
 __all__ = ["DiagonalHHT", "HHTParameters", "SparseHHT", "check_time_step"]
 
@@ -180,7 +180,7 @@ class SparseHHT:
         self.K = sparse.csr_matrix(K)
         S = (self.M + (1.0 + a) * (g * dt * self.C + b * dt * dt * self.K)).tocsc()
         log.debug("factorising HHT effective matrix: n = %d, nnz = %d", n, S.nnz)
-        self._lu = spla.splu(S)
+        self._lu = spd_lu(S)
         self._flex_scale = (1.0 + a) * b * dt * dt
 
     @property

@@ -10,9 +10,9 @@ import logging
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import linalg as spla
 
 from bridge_solver.errors import ModelError
+from bridge_solver.linalg import spd_lu
 from bridge_solver.loads import RailInterpolator
 from bridge_solver.model import BridgeModel
 
@@ -29,7 +29,7 @@ def static_deflection(
     x, rail = rails.check(x, rail, force)
     F = rails.load_vector(rails.locate(x, rail), np.asarray(force, dtype=float))
     try:
-        lu = spla.splu(model.K.tocsc())
+        lu = spd_lu(model.K)
     except RuntimeError as exc:
         msg = f"model {model.name!r}: stiffness K is singular ({exc}); is the bridge supported?"
         raise ModelError(msg) from None
