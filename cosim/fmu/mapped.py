@@ -220,23 +220,33 @@ class MappedSlave(Fmi2Base):
             msg = f"{self.path}: {self.capabilities.names[0]} is false (no rollback)"
             raise FmuError(msg)
 
+    # the FMI functions and state type of this FMI version (overridden for FMI 3.0)
+    _state_type: Any = fmi2FMUstate
+    _get_state_fn = "fmi2GetFMUstate"
+    _set_state_fn = "fmi2SetFMUstate"
+    _free_state_fn = "fmi2FreeFMUstate"
+    _derivative_fn = "fmi2GetDirectionalDerivative"
+
     def save_state(self) -> Any:
         self._need_state()
-        state = fmi2FMUstate()
-        self._call("fmi2GetFMUstate", ctypes.byref(state))
+        state = self._state_type()
+        self._call(self._get_state_fn, ctypes.byref(state))
         return state
 
-    def save_state_into(self, state: fmi2FMUstate) -> None:
-        self._call("fmi2GetFMUstate", ctypes.byref(state))
+    def save_state_into(self, state: Any) -> None:
+        self._call(self._get_state_fn, ctypes.byref(state))
 
-    def restore_state(self, state: fmi2FMUstate) -> None:
-        self._call("fmi2SetFMUstate", state)
+    def restore_state(self, state: Any) -> None:
+        self._call(self._set_state_fn, state)
 
-    def free_state(self, state: fmi2FMUstate) -> None:
-        self._call("fmi2FreeFMUstate", ctypes.byref(state))
+    def free_state(self, state: Any) -> None:
+        self._call(self._free_state_fn, ctypes.byref(state))
+
+    def _derivative_call(self, fn: Any, vo: Any, no: int, vi: Any, ni: int, seed: Any, res: Any):
+        return fn(self._c, vo, no, vi, ni, seed, res)
 
     def directional_derivative(self, out_role: str, in_role: str) -> NDArray[np.float64]:
-        """``d out / d in`` in SI from ``fmi2GetDirectionalDerivative`` (one call per column)."""
+        """``d out / d in`` in SI from the FMU's directional derivative (one call per column)."""
         if not self.has_derivatives:
             msg = f"{self.path}: {self.capabilities.names[2]} is false"
             raise FmuError(msg)
@@ -247,12 +257,13 @@ class MappedSlave(Fmi2Base):
         seed = (ctypes.c_double * ni)()
         res = (ctypes.c_double * no)()
         jac = np.empty((no, ni))
-        fn = self._fmu.dll.fmi2GetDirectionalDerivative
+        fn = getattr(self._fmu.dll, self._derivative_fn)
         for j in range(ni):
             seed[:] = [0.0] * ni
             seed[j] = 1.0
             self.messages.clear()
-            self._check(fn(self._c, vo, no, vi, ni, seed, res), "fmi2GetDirectionalDerivative")
+            status = self._derivative_call(fn, vo, no, vi, ni, seed, res)
+            self._check(status, self._derivative_fn)
             jac[:, j] = res[:]
         return jac * (po.scale / pi.scale)
 

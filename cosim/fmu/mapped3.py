@@ -192,42 +192,14 @@ class MappedSlave3(MappedSlave):
 
     # ------------------------------------------------------------------ state
 
-    def save_state(self) -> fmi3FMUState:
-        self._need_state()
-        state = fmi3FMUState()
-        self._call("fmi3GetFMUState", ctypes.byref(state))
-        return state
+    _state_type = fmi3FMUState
+    _get_state_fn = "fmi3GetFMUState"
+    _set_state_fn = "fmi3SetFMUState"
+    _free_state_fn = "fmi3FreeFMUState"
+    _derivative_fn = "fmi3GetDirectionalDerivative"
 
-    def save_state_into(self, state: fmi3FMUState) -> None:
-        self._call("fmi3GetFMUState", ctypes.byref(state))
-
-    def restore_state(self, state: fmi3FMUState) -> None:
-        self._call("fmi3SetFMUState", state)
-
-    def free_state(self, state: fmi3FMUState) -> None:
-        self._call("fmi3FreeFMUState", ctypes.byref(state))
-
-    def directional_derivative(self, out_role: str, in_role: str) -> NDArray[np.float64]:
-        """``d out / d in`` in SI from ``fmi3GetDirectionalDerivative`` (one call per column)."""
-        if not self.has_derivatives:
-            msg = f"{self.path}: providesDirectionalDerivatives is false"
-            raise FmuError(msg)
-        po, pi = self.mapping.ports[out_role], self.mapping.ports[in_role]
-        no, ni = len(po.value_references), len(pi.value_references)
-        vo = (ctypes.c_uint * no)(*po.value_references)
-        vi = (ctypes.c_uint * ni)(*pi.value_references)
-        seed = (ctypes.c_double * ni)()
-        res = (ctypes.c_double * no)()
-        jac = np.empty((no, ni))
-        fn = self._fmu.dll.fmi3GetDirectionalDerivative
-        for j in range(ni):
-            seed[:] = [0.0] * ni
-            seed[j] = 1.0
-            self.messages.clear()
-            status = fn(self._c, vo, no, vi, ni, seed, ni, res, no)
-            self._check(status, "fmi3GetDirectionalDerivative")
-            jac[:, j] = res[:]
-        return jac * (po.scale / pi.scale)
+    def _derivative_call(self, fn: Any, vo: Any, no: int, vi: Any, ni: int, seed: Any, res: Any):
+        return fn(self._c, vo, no, vi, ni, seed, ni, res, no)
 
     # ------------------------------------------------------------------ lifetime
 
