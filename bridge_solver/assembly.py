@@ -39,6 +39,10 @@ from bridge_solver.errors import ConstraintError, ModelError
 
 log = logging.getLogger(__name__)
 
+G_ACCEL = 9.81
+"""Gravitational acceleration of the dead load, m/s^2 (the reference case converts weights
+with g = 9.81)."""
+
 __all__ = [
     "COMPONENTS",
     "AssembledSystem",
@@ -403,7 +407,7 @@ class AssembledSystem:
         """Number of free DOFs."""
         return int(self.T.shape[1])
 
-    def gravity_load(self, g: float = 9.81) -> NDArray[np.float64]:
+    def gravity_load(self, g: float = G_ACCEL) -> NDArray[np.float64]:
         """Dead load on the free DOFs: ``T^T (M_full (-g e_z))``, exact for consistent masses.
 
         The share of the (consistent) mass that sits on fixed DOFs goes straight into the

@@ -20,8 +20,6 @@ from cosim.scenario import BuiltinVehicle, Scenario, SensorModel
 
 log = logging.getLogger(__name__)
 
-G0 = 9.80665
-"""Standard gravity, m/s^2 (the ug of noise densities)."""
 
 _DONE = object()
 
@@ -100,14 +98,14 @@ class LiveRunSource:
 
 def sensor_specs(scenario: Scenario) -> dict:
     """The scenario's sensor model for every observation point, in ros_nodes' terms."""
-    from ros_nodes.sensor import SensorSpec
+    from ros_nodes.sensor import STANDARD_GRAVITY, SensorSpec
 
     s: SensorModel = scenario.output.sensor
     return {
         o.name: SensorSpec(
             frame_id=f"{o.name.replace('-', '_')}_accel",
             rate_hz=s.rate_hz,
-            noise_density_ug=s.noise_density / (G0 * 1e-6),
+            noise_density_ug=s.noise_density / (STANDARD_GRAVITY * 1e-6),
             bias_m_s2=(0.0, 0.0, s.bias),
             full_scale_m_s2=s.range,
             bits=s.bits or None,

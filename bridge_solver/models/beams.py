@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from bridge_solver.assembly import ModelBuilder
+from bridge_solver.assembly import G_ACCEL, ModelBuilder
 from bridge_solver.elements.beam3d import FrameSection
 from bridge_solver.errors import ModelError
 from bridge_solver.model import BridgeModel, ObservationPoint, RailLine
@@ -35,7 +35,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["continuous_beam", "simply_supported_beam"]
 
-G_ACCEL = 9.81
 """Gravitational acceleration used for dead loads (m/s^2)."""
 
 _PLANAR_FIXED = (0, 1, 3, 5)  # ux, uy, rx, rz

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from bridge_solver.assembly import AssembledSystem, ModelBuilder
+from bridge_solver.assembly import G_ACCEL, AssembledSystem, ModelBuilder
 from bridge_solver.elements.beam3d import FrameSection
 from bridge_solver.errors import ModelError
 from bridge_solver.model import BridgeModel, ObservationPoint
@@ -51,8 +51,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["G_ACCEL", "deck_lines_y", "frame_single_block", "frame_viaduct", "total_mass"]
 
-G_ACCEL = 9.81
-"""Gravitational acceleration for the dead load (m/s^2)."""
 
 _TOL = 1e-6
 

@@ -22,7 +22,7 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from bridge_solver.assembly import AssembledSystem, ModelBuilder
+from bridge_solver.assembly import G_ACCEL, AssembledSystem, ModelBuilder
 from bridge_solver.elements.hex8 import NODE_XI, hex8_mass, hex8_stiffness
 from bridge_solver.errors import ModelError
 from bridge_solver.model import BridgeModel, ObservationPoint
@@ -42,8 +42,6 @@ log = logging.getLogger(__name__)
 
 __all__ = ["G_ACCEL", "solid_single_block", "solid_viaduct"]
 
-G_ACCEL = 9.81
-"""Gravitational acceleration for the dead load (m/s^2)."""
 
 _TOL = 1e-6
 
