@@ -1,8 +1,10 @@
 """A content-addressed disk cache of modal bases, so repeated runs of one bridge skip eigsh.
 
-The key is a hash of the model's K and M (values and sparsity), the mode selection and the
-format (which names the algorithm), so a cached basis is exactly what ``compute_modes`` would
-return for the same inputs: results do not depend on whether the cache was warm. The basis is
+The key is a hash of the model's K and M (values and sparsity), the mode selection, the
+format (which names the algorithm) and the solver's version
+(:data:`bridge_solver.slicing.SOLVER_VERSION`, bumped whenever its output changes), so a
+cached basis is exactly what ``compute_modes`` would return for the same inputs: results do
+not depend on whether the cache was warm, nor on which solver version wrote it. The basis is
 itself reproducible (spectrum slicing with a fixed start vector, single-threaded BLAS and fixed
 mode signs): the same bits whatever the number of worker processes or BLAS threads.
 """
@@ -17,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bridge_solver import slicing
 from bridge_solver.modal import ModalBasis, compute_modes
 from bridge_solver.model import BridgeModel
 from bridge_solver.paths import cache_root
@@ -32,8 +35,10 @@ def default_cache_dir() -> Path:
 
 
 def basis_key(model: BridgeModel, max_modes: int | None, cutoff_hz: float | None) -> str:
-    """Hash of everything ``compute_modes`` depends on."""
+    """Hash of everything ``compute_modes`` depends on, its own version included (read at
+    call time, so a bumped :data:`~bridge_solver.slicing.SOLVER_VERSION` misses the cache)."""
     h = hashlib.sha256(FORMAT.encode())
+    h.update(f"\0solver-v{slicing.SOLVER_VERSION}\0".encode())
     for matrix in (model.K, model.M):
         csr = matrix.tocsr()
         csr.sort_indices()

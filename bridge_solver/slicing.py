@@ -57,6 +57,7 @@ from bridge_solver.linalg import negative_pivots, symmetric_lu
 __all__ = [
     "FLOOR",
     "PER_SLICE",
+    "SOLVER_VERSION",
     "Slice",
     "eigenpairs_below",
     "fix_signs",
@@ -66,6 +67,14 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+SOLVER_VERSION = 1
+"""The version of the modal basis this solver returns: bump it when the bits that
+:func:`bridge_solver.modal.compute_modes` returns change (this module, the factorisation of
+:mod:`bridge_solver.linalg`, the dense path or the normalisation in :mod:`bridge_solver.modal`),
+even by round-off. It is part of the mode cache's key (:func:`bridge_solver.mode_cache.basis_key`),
+so a basis written by an older solver is never reused: a run's answer cannot depend on the
+cache's history."""
 
 FLOOR = -((2 * math.pi * 0.01) ** 2)
 """Lower end of every interval, (rad/s)^2: just below zero, so rigid-body modes would be counted."""
