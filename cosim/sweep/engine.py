@@ -33,7 +33,7 @@ from typing import Any
 
 from cosim.errors import CosimError
 from cosim.scenario import BuiltinVehicle, MovingLoadVehicle, Scenario
-from cosim.sweep.outputs import point_outputs, static_reference
+from cosim.sweep.outputs import point_outputs, static_reference, train_outputs
 from cosim.sweep.spec import Point, Sweep
 from cosim.sweep.table import TABLE_NAME, read_rows, sweep_metadata, write_table
 
@@ -114,6 +114,7 @@ def run_point(task: PointTask) -> dict[str, Any]:
             if not isinstance(task.scenario.vehicle, MovingLoadVehicle):
                 static = static_reference(task.scenario, outcome.results)
             row.update(point_outputs(outcome.summary, outcome.results, task.points, static))
+            row.update(train_outputs(task.scenario))
             row.update(status="ok", message="")
             if task.keep == "netcdf":
                 from cosim.sweep.histories import netcdf_bytes

@@ -15,6 +15,10 @@ and its results file):
 Per run: ``load_reduction_max`` (largest (P0 - P) / P0 over the wheels), ``car_acc_max``
 (largest |car-body acceleration|, m/s^2; NaN without car bodies), ``steps``,
 ``simulated_time_s``, ``first_vertical_bending_hz``.
+
+Per HSLM-B run (:func:`train_outputs`): ``hslm_b_spacing_m`` and ``hslm_b_forces``, the d and
+N of its point forces, which set its resonance speeds v_i = f0 d / i (the sweep report draws
+them); a sweep whose base scenario fixes them has no axis column to read them from.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from cosim.scenario import Scenario
+from cosim.scenario import MovingLoadVehicle, Scenario
 
 GAL = 0.01
 """m/s^2 per Gal (the summary's unit)."""
@@ -43,6 +47,8 @@ UNITS = {
     "steps": "1",
     "simulated_time_s": "s",
     "first_vertical_bending_hz": "Hz",
+    "hslm_b_spacing_m": "m",
+    "hslm_b_forces": "1",
     "wall_time_s": "s",
     "cpu_time_s": "s",
 }
@@ -111,6 +117,15 @@ def point_outputs(
     row["simulated_time_s"] = float(summary["simulated_time_s"])
     row["first_vertical_bending_hz"] = _num(summary.get("first_vertical_bending_hz"))
     return row
+
+
+def train_outputs(scenario: Scenario) -> dict[str, float]:
+    """The train's own figures a row needs beyond the run's outputs: for HSLM-B, the spacing d
+    (m) and number N of its point forces; nothing for any other train."""
+    v = scenario.vehicle
+    if not isinstance(v, MovingLoadVehicle) or v.hslm_b is None:
+        return {}
+    return {"hslm_b_spacing_m": float(v.hslm_b.spacing), "hslm_b_forces": float(v.hslm_b.forces)}
 
 
 def unit_of(column: str) -> str | None:

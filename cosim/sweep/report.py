@@ -4,7 +4,9 @@
   is an axis) and per observation point, with the EN 1990 Annex A2 limits (A2.4.4.2.1(4):
   3.5 m/s^2 ballasted track, 5 m/s^2 direct fastening) and, for the HSLM-A trains, the
   resonance speeds v_i = f0 D / i (EN 1991-2, 6.4.6.2: D the coach length of Table E.1, f0
-  the bridge's first vertical bending frequency) annotated.
+  the bridge's first vertical bending frequency) annotated; for HSLM-B, v_i = f0 d / i (d the
+  uniform spacing of its point forces, E.1(2)), drawn and listed in the text for each d the
+  table's HSLM-B rows have (:func:`resonance_speeds`).
 - The dynamic factor (max dynamic / max static displacement) against speed, where the runs
   have a static reference.
 - The worst cases in a table; the spread (min-max band) over every axis other than speed and
@@ -36,6 +38,12 @@ LIMIT_DIRECT_FASTENING = 5.0
 SPEED = "motion.speed"
 TRAIN = "vehicle.train"
 WORST = 10
+HSLM_B = "HSLM-B"
+HSLM_B_SPACING = ("hslm_b_spacing_m", "vehicle.hslm_b.spacing")
+"""Where an HSLM-B row's force spacing d (m) is: the output column (:mod:`cosim.sweep.outputs`),
+else an axis that varies it."""
+ORDERS = (1, 2, 3)
+"""The resonance orders i drawn and listed."""
 
 
 @dataclass
@@ -67,7 +75,11 @@ def _finite(v: object) -> bool:
 
 
 def _group(row: dict[str, Any]) -> str:
-    return str(row.get(TRAIN, "all"))
+    """The row's train (where it is an axis); an HSLM-B train fixed by the base scenario is
+    known by its outputs (:func:`cosim.sweep.outputs.train_outputs`); else ``"all"``."""
+    if TRAIN in row:
+        return str(row[TRAIN])
+    return HSLM_B if _finite(row.get(HSLM_B_SPACING[0])) else "all"
 
 
 def summarise_table(table: Path) -> SweepSummary:
@@ -138,6 +150,7 @@ def write_sweep_report(table: Path, out_dir: Path) -> Path:
     ]
     if f0 is not None:
         lines += [f"First vertical bending frequency of the bridge model f0 = {f0:.3f} Hz.", ""]
+        lines += _hslm_b_lines(rows, f0)
     spread_axes = _spread_axes(rows)
     for point in summary.points:
         col = _acc_column(rows, point)
@@ -151,14 +164,11 @@ def write_sweep_report(table: Path, out_dir: Path) -> Path:
                 lo = _per_speed(rows, group, col, min)
                 ax.fill_between(v, [lo.get(x, np.nan) for x in v], a, color=line.get_color(),
                                 alpha=0.2, lw=0)  # fmt: skip
-            if f0 is not None and group in HSLM_A:
-                coach = HSLM_A[group][1]
-                for i in (1, 2, 3):
-                    vi = f0 * coach / i * 3.6
-                    if v.min() <= vi <= v.max():
-                        ax.axvline(vi, color=line.get_color(), ls=":", lw=0.7)
-                        ax.annotate(f"{group} i={i}", (vi, ax.get_ylim()[1]), fontsize=6,
-                                    rotation=90, va="top", ha="right")  # fmt: skip
+            for label, i, vi in resonance_speeds(group, rows, f0):
+                if v.min() <= vi <= v.max():
+                    ax.axvline(vi, color=line.get_color(), ls=":", lw=0.7)
+                    ax.annotate(f"{label} i={i}", (vi, ax.get_ylim()[1]), fontsize=6,
+                                rotation=90, va="top", ha="right")  # fmt: skip
         ax.axhline(LIMIT_BALLASTED, color="r", ls="--", lw=1, label="3.5 m/s² ballasted")
         ax.axhline(
             LIMIT_DIRECT_FASTENING, color="k", ls="--", lw=1, label="5 m/s² direct fastening"
@@ -178,7 +188,8 @@ def write_sweep_report(table: Path, out_dir: Path) -> Path:
             f"## {point}: maximum deck acceleration vs speed",
             "",
             f"Envelope over {over} ({kind}); dashed: EN 1990 A2.4.4.2.1(4) limits; "
-            "dotted: resonance speeds v_i = f0 D / i (EN 1991-2, 6.4.6.2).",
+            "dotted: resonance speeds v_i = f0 D / i (EN 1991-2, 6.4.6.2)"
+            + ("; HSLM-B: v_i = f0 d / i." if _spacings(rows) else "."),
             "",
             f"![envelope {point}](figures/{name})",
             "",
@@ -217,6 +228,61 @@ def write_sweep_report(table: Path, out_dir: Path) -> Path:
     path = out_dir / "sweep-report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def resonance_speeds(
+    group: str, rows: list[dict[str, Any]], f0: float | None
+) -> list[tuple[str, int, float]]:
+    """``(label, i, v_i in km/h)`` for i in :data:`ORDERS`: the speeds at which a train's
+    regular spacing s excites the bridge's first bending mode (f0, Hz) once every i periods,
+    v_i = f0 s / i (EN 1991-2, 6.4.6.2): s the coach length D of an HSLM-A train (Table E.1),
+    or, for HSLM-B, the spacing d of its point forces (E.1(2)), one set per d in the group's
+    rows. Empty for other trains, or without one f0 for the table."""
+    if f0 is None:
+        return []
+    if group in HSLM_A:
+        lengths = [(group, HSLM_A[group][1])]
+    elif group == HSLM_B:
+        lengths = [(f"{group} d={d:g} m", d) for d in _spacings(rows)]
+    else:
+        return []
+    return [(label, i, f0 * s / i * 3.6) for label, s in lengths for i in ORDERS]
+
+
+def _spacings(rows: list[dict[str, Any]]) -> list[float]:
+    """The distinct force spacings d (m) of the HSLM-B rows, ascending."""
+    out: set[float] = set()
+    for r in rows:
+        if _group(r) != HSLM_B:
+            continue
+        d = next((r[c] for c in HSLM_B_SPACING if _finite(r.get(c))), None)
+        if d is None and isinstance(r.get("vehicle.hslm_b"), dict):  # a whole-table axis
+            d = r["vehicle.hslm_b"].get("spacing")
+        if _finite(d):
+            out.add(float(d))
+    return sorted(out)
+
+
+def _hslm_b_lines(rows: list[dict[str, Any]], f0: float) -> list[str]:
+    """The report's list of the HSLM-B resonance speeds (nothing without HSLM-B rows)."""
+    speeds = resonance_speeds(HSLM_B, rows, f0)
+    if not speeds:
+        return []
+    swept = [round(float(r[SPEED]) * 3.6, 6) for r in rows
+             if _group(r) == HSLM_B and _finite(r.get(SPEED))]  # fmt: skip
+    lo, hi = (min(swept), max(swept)) if swept else (math.nan, math.nan)
+    lines = [
+        f"Resonance speeds of HSLM-B, v_i = f0 d / i (EN 1991-2, 6.4.6.2; d the spacing of its "
+        f"point forces, E.1(2)); swept: {lo:g} to {hi:g} km/h:",
+        "",
+    ]
+    for label, _, _ in speeds[:: len(ORDERS)]:
+        mine = [(i, vi) for lab, i, vi in speeds if lab == label]
+        text = ", ".join(
+            f"i = {i}: {vi:.1f} km/h" + ("" if lo <= vi <= hi else " (outside)") for i, vi in mine
+        )
+        lines.append(f"- {label}: {text}")
+    return [*lines, ""]
 
 
 def natural_key(item: object) -> list:

@@ -43,3 +43,32 @@ def test_coupled_point_has_a_dynamic_factor(tmp_path: Path) -> None:
         row["midspan.disp_max"] / row["midspan.disp_static_max"]
     )
     assert row["car_acc_max"] > 0 and row["midspan.disp_static_max"] > 0
+
+
+def test_hslm_b_point_records_d_and_n_and_the_report_finds_them(tmp_path: Path) -> None:
+    # A real HSLM-B point whose train is fixed by its scenario (no train or spacing axis):
+    # its row alone must carry d, so that the report can draw v_i = f0 d / i.
+    from cosim.scenario import parse_scenario
+    from cosim.sweep.report import resonance_speeds, summarise_table
+    from cosim.sweep.table import sweep_metadata, write_table
+    from tests.cosim.sweep.test_moving_load_train import HSLM_B_CASE, _hslm_b_scenario
+
+    data = _hslm_b_scenario(tmp_path, 40.0, **{"integrator.free_vibration_time": 0.05})
+    scenario = parse_scenario(data, "test", base_dir=tmp_path)
+    row = run_point(PointTask("k", scenario, ("mid",), "none", str(tmp_path)))
+    assert row["status"] == "ok"
+    assert row["hslm_b_spacing_m"] == HSLM_B_CASE["spacing"]
+    assert row["hslm_b_forces"] == HSLM_B_CASE["forces"]
+    row.update(point=0, **{"motion.speed": 40.0})
+    table = tmp_path / "t.parquet"
+    write_table(table, [row], sweep_metadata("b", [], ["mid"]))
+    assert list(summarise_table(table).envelope["mid"]) == ["HSLM-B"]
+    f0 = row["first_vertical_bending_hz"]
+    speeds = resonance_speeds("HSLM-B", [row], f0)
+    assert [v for _, _, v in speeds] == pytest.approx([f0 * 3.0 / i * 3.6 for i in (1, 2, 3)])
+
+
+def test_other_trains_record_no_hslm_b_figures(tmp_path: Path) -> None:
+    from cosim.sweep.outputs import train_outputs
+
+    assert train_outputs(load_scenario(QUICK)) == {}
