@@ -41,6 +41,12 @@ PRINTED = {
 LAMBDA_MIN, LAMBDA_MAX = 10 ** (-1.0 - 0.05), 10 ** (0.0 + 0.05)
 
 
+def _sample(spectrum: RoughnessSpectrum, length: float, seed: int):
+    """A two-rail sample of ``spectrum`` over [0, length] m in those band-aligned limits."""
+    return random_profile(spectrum, x_start=0.0, x_end=length, lambda_min=LAMBDA_MIN,
+                          lambda_max=LAMBDA_MAX, seed=seed, stream=1)  # fmt: skip
+
+
 @pytest.mark.parametrize("name", sorted(PRINTED))
 def test_band_levels_of_the_psd_are_the_printed_ones(name: str) -> None:
     """The integral of S over a band, in dB re 1 um, is the table's level for that band."""
@@ -68,9 +74,7 @@ def test_profile_variance_is_the_closed_form_integral(name: str) -> None:
     }[name]
     expected = sum(1e-12 * 10 ** (level / 10) for level in levels)
     for seed in (0, 7):
-        p = random_profile(RoughnessSpectrum(name), x_start=0.0, x_end=50.0,
-                           lambda_min=LAMBDA_MIN, lambda_max=LAMBDA_MAX, seed=seed,
-                           stream=1)  # fmt: skip
+        p = _sample(RoughnessSpectrum(name), 50.0, seed)
         for rail in (0, 1):
             assert np.mean(p.values[rail, :-1] ** 2) == pytest.approx(expected, rel=1e-9)
 
@@ -97,8 +101,7 @@ def test_third_octave_levels_of_samples_match_the_spectrum(name: str) -> None:
     spectrum = RoughnessSpectrum(name)
     samples = []
     for seed in range(20):
-        p = random_profile(spectrum, x_start=0.0, x_end=100.0, lambda_min=LAMBDA_MIN,
-                           lambda_max=LAMBDA_MAX, seed=seed, stream=1)  # fmt: skip
+        p = _sample(spectrum, 100.0, seed)
         samples.append(p.values[:, :-1])
     dx = float(p.x[1] - p.x[0])
     wavelengths, levels = third_octave_levels(np.concatenate(samples), dx, 20.0)
@@ -118,6 +121,12 @@ def _slab(rough: dict, **more: object) -> dict:
 
 
 ROUGH = {"kind": "psd", "spectrum": "iso-3095", "wavelength_min": 0.3, "wavelength_max": 1.0}
+
+
+@pytest.fixture(scope="module")
+def slab_rough():
+    """scenarios/quick.toml on the slab track with the ROUGH roughness."""
+    return load_scenario(QUICK, _slab(ROUGH))
 
 
 def test_refused_on_the_direct_rail_with_one_line_naming_the_field() -> None:
@@ -157,11 +166,10 @@ def test_profile_is_irregularity_plus_roughness_and_follows_the_seed() -> None:
     assert "roughness iso-3095, 0.3-1 m, seed 4; slab track" in " ".join(summary(with_rough))
 
 
-def test_roughness_acts_only_on_the_rail_on_pads() -> None:
+def test_roughness_acts_only_on_the_rail_on_pads(slab_rough) -> None:
     """Zero on the rigid ground beyond the rail line and on its graded ends (5 m,
     bridge_solver.models.track.END_LENGTH), ramped in over 5 m, the sample itself between."""
-    scenario = load_scenario(QUICK, _slab(ROUGH))
-    window = build_roughness(scenario, (-20.0, 44.0))
+    window = build_roughness(slab_rough, (-20.0, 44.0))
     x = np.linspace(-60.0, 100.0, 16001)
     r = window(x, np.zeros(x.size, dtype=int))
     assert np.all(r[(x <= -15.0) | (x >= 39.0)] == 0.0)
@@ -171,7 +179,6 @@ def test_roughness_acts_only_on_the_rail_on_pads() -> None:
     assert np.abs(r[inside]).max() > 1e-6  # micrometres of roughness there
 
 
-def test_rail_on_pads_too_short_for_the_roughness_is_refused() -> None:
-    scenario = load_scenario(QUICK, _slab(ROUGH))
+def test_rail_on_pads_too_short_for_the_roughness_is_refused(slab_rough) -> None:
     with pytest.raises(ScenarioError, match=r"track\.roughness: the rail on pads"):
-        build_roughness(scenario, (0.0, 15.0))
+        build_roughness(slab_rough, (0.0, 15.0))

@@ -30,12 +30,30 @@ def _rewrite(src: Path, dst: Path, edit) -> Path:
     return dst
 
 
-def _mapping(tmp_path: Path, replace: tuple[str, str]) -> Path:
-    text = (MODELS / "quarter_car.toml").read_text()
-    assert replace[0] in text
-    path = tmp_path / "edited.toml"
-    path.write_text(text.replace(*replace))
+def _edit_description(src: Path, dst: Path, edit) -> Path:
+    """Copy an FMU with its ``modelDescription.xml`` passed through ``edit`` (bytes)."""
+    return _rewrite(src, dst, lambda name, data: edit(data) if name == "modelDescription.xml"
+                    else data)  # fmt: skip
+
+
+def _mapping(
+    tmp_path: Path, *replacements: tuple[str, str], model: str = "quarter_car",
+    name: str = "edited.toml",
+) -> Path:
+    """``model``'s mapping file with every ``(old, new)`` replaced (each old must be there)."""
+    text = (MODELS / f"{model}.toml").read_text()
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / name
+    path.write_text(text)
     return path
+
+
+def _sign_flipped(name: str, unit: str) -> tuple[str, str]:
+    """The replacement that maps FMU variable ``name`` (in ``unit``) with ``sign = -1``."""
+    port = f'{{ name = "{name}", unit = "{unit}"'
+    return f"{port} }}", f"{port}, sign = -1 }}"
 
 
 def test_good_fmu_is_usable_with_every_scheme(
@@ -110,15 +128,11 @@ def test_no_model_description(
 def test_model_exchange_only(
     pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    def to_me(name: str, data: bytes) -> bytes:
-        if name != "modelDescription.xml":
-            return data
-        text = data.decode()
-        text = re.sub(r"<CoSimulation([^>]*?)canGetAndSetFMUstate", r"<ModelExchange\1"
-                      "canGetAndSetFMUstate", text)
-        return text.encode()
+    def to_me(data: bytes) -> bytes:
+        return re.sub(rb"<CoSimulation([^>]*?)canGetAndSetFMUstate",
+                      rb"<ModelExchange\1canGetAndSetFMUstate", data)  # fmt: skip
 
-    fmu = _rewrite(pythonfmu_fmus["quarter_car"], tmp_path / "me.fmu", to_me)
+    fmu = _edit_description(pythonfmu_fmus["quarter_car"], tmp_path / "me.fmu", to_me)
     code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
     assert code == 2
     assert "me.fmu: model exchange only: the master needs FMI Co-Simulation" in out
@@ -226,12 +240,10 @@ def test_fmi3_bad_mapping_gives_one_clear_message(
 def test_unsupported_fmi_version_is_named(
     pythonfmu3_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    fmu = _rewrite(
+    fmu = _edit_description(
         pythonfmu3_fmus["quarter_car"],
         tmp_path / "fmi31.fmu",
-        lambda name, data: data.replace(b'fmiVersion="3.0"', b'fmiVersion="3.1"')
-        if name == "modelDescription.xml"
-        else data,
+        lambda data: data.replace(b'fmiVersion="3.0"', b'fmiVersion="3.1"'),
     )
     code, out = _check(capsys, fmu, "--map", MODELS / "quarter_car.toml")
     assert code == 2
@@ -265,13 +277,8 @@ def test_probe_catches_a_z_axis_flipped_in_the_mapping(
 ) -> None:
     # A quarter car whose z axis points down, mapped without sign = -1: the static and rolling
     # smoke runs pass (everything stays 0), a run "completes" with contact loss.
-    text = (MODELS / "quarter_car.toml").read_text()
-    text = text.replace('{ name = "hub.z", unit = "mm" }',
-                        '{ name = "hub.z", unit = "mm", sign = -1 }')
-    text = text.replace('{ name = "hub.vz", unit = "mm/s" }',
-                        '{ name = "hub.vz", unit = "mm/s", sign = -1 }')
-    mapping = tmp_path / "flipped.toml"
-    mapping.write_text(text)
+    mapping = _mapping(tmp_path, _sign_flipped("hub.z", "mm"), _sign_flipped("hub.vz", "mm/s"),
+                       name="flipped.toml")  # fmt: skip
     code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", mapping)
     assert code == 2, out
     errors = [line for line in out.splitlines() if line.startswith("error ")]
@@ -283,8 +290,7 @@ def test_probe_catches_a_z_axis_flipped_in_the_mapping(
 def test_probe_catches_a_velocity_of_the_wrong_sign(
     pythonfmu_fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    mapping = _mapping(tmp_path, ('{ name = "hub.vz", unit = "mm/s" }',
-                                  '{ name = "hub.vz", unit = "mm/s", sign = -1 }'))
+    mapping = _mapping(tmp_path, _sign_flipped("hub.vz", "mm/s"))
     code, out = _check(capsys, pythonfmu_fmus["quarter_car"], "--map", mapping)
     assert code == 2, out
     assert "moved 'hub.vz' down" in out
@@ -293,12 +299,7 @@ def test_probe_catches_a_velocity_of_the_wrong_sign(
 def _without_units(src: Path, dst: Path) -> Path:
     """The FMU with every unit attribute removed from its model description (a tool that
     declares none: the mapping's units are then believed)."""
-    def edit(name: str, data: bytes) -> bytes:
-        if name != "modelDescription.xml":
-            return data
-        return re.sub(rb'\sunit="[^"]*"', b"", data)
-
-    return _rewrite(src, dst, edit)
+    return _edit_description(src, dst, lambda data: re.sub(rb'\sunit="[^"]*"', b"", data))
 
 
 def test_probe_catches_a_displacement_in_the_wrong_unit(
@@ -319,9 +320,7 @@ def test_probe_flags_a_force_unit_wrong_in_inputs_and_static_loads_alike(
 ) -> None:
     # kN taken as N everywhere: the two masses agree (both 40 kg), the mass per wheel cannot
     fmu = _without_units(pythonfmu_fmus["quarter_car"], tmp_path / "QuarterCar.fmu")
-    text = (MODELS / "quarter_car.toml").read_text().replace('unit = "kN"', 'unit = "N"')
-    mapping = tmp_path / "newton.toml"
-    mapping.write_text(text)
+    mapping = _mapping(tmp_path, ('unit = "kN"', 'unit = "N"'), name="newton.toml")
     code, out = _check(capsys, fmu, "--map", mapping)
     assert code == 1, out
     assert "imply 40 kg per wheel, outside 200..100000 kg" in out
@@ -336,13 +335,8 @@ def test_probes_infer_the_sprung_mass_from_the_rising_rail(
     # residual oscillation of the velocity is exp(-0.05 * 27.6 * 4) ~ 0.4 % of v0
     assert _inferred(out, "mass from momentum under the rising rail (kg)") == pytest.approx(
         30000.0, rel=0.01)
-    text = (MODELS / "sprung_mass.toml").read_text()
-    text = text.replace('{ name = "rail.dz", unit = "mm" }',
-                        '{ name = "rail.dz", unit = "mm", sign = -1 }')
-    text = text.replace('{ name = "rail.vz", unit = "mm/s" }',
-                        '{ name = "rail.vz", unit = "mm/s", sign = -1 }')
-    flipped = tmp_path / "flipped.toml"
-    flipped.write_text(text)
+    flips = (_sign_flipped("rail.dz", "mm"), _sign_flipped("rail.vz", "mm/s"))
+    flipped = _mapping(tmp_path, *flips, model="sprung_mass", name="flipped.toml")
     code, out = _check(capsys, pythonfmu_fmus["sprung_mass"], "--map", flipped)
     assert code == 2, out
     assert "made 'contact.F' fall" in out

@@ -30,34 +30,42 @@ def _touched_nodes(model, dK):
     return nodes
 
 
-def test_intact_build_is_the_plain_model(build1, block_model):
-    m = build1({})
-    assert (m.K != block_model.K).nnz == 0
-    assert (m.M != block_model.M).nnz == 0
+def _assert_same_matrices(model, plain):
+    assert (model.K != plain.K).nnz == 0
+    assert (model.M != plain.M).nnz == 0
 
 
-def test_one_column_touches_only_its_own_nodes(build1):
-    intact, damaged = build1({}), build1({"block1.row2.left": 0.9})
+def _column_change(build):
+    """The intact and damaged (column ``block1.row2.left`` at 0.9) models, the change of K
+    (not empty) and the x of that column's row."""
+    intact, damaged = build({}), build({"block1.row2.left": 0.9})
     dK = damaged.K - intact.K
     assert dK.nnz > 0
-    # stiffness only: the Timoshenko mass depends on E/G, unchanged up to round-off
-    assert abs(damaged.M - intact.M).max() <= 1e-14 * abs(intact.M).max()
-    nodes = _touched_nodes(intact, dK)
-    xr = block_origin(D, 0) + column_rows_x(D)[1]
-    xyz = intact.node_xyz[nodes]
-    # the column's own nodes and the deck node its top is rigidly linked to
-    np.testing.assert_allclose(xyz[:, 0], xr, atol=1e-9)
-    np.testing.assert_allclose(xyz[:, 1], D.column_line_y, atol=1e-9)
-    # stiffness scales linearly with the factor kept: dK(0.8) = 2 dK(0.9)
-    dK2 = build1({"block1.row2.left": 0.8}).K - intact.K
+    return intact, damaged, dK, block_origin(D, 0) + column_rows_x(D)[1]
+
+
+def _assert_linear_in_the_loss(build, intact, dK):
+    """Stiffness scales linearly with the factor kept: dK(0.8) = 2 dK(0.9) for the column
+    ``block1.row2.left`` (``dK`` is its change at 0.9)."""
+    dK2 = build({"block1.row2.left": 0.8}).K - intact.K
     assert abs(dK2 - 2 * dK).max() <= 1e-9 * abs(dK).max()
 
 
-def test_first_order_frequency_shift(build1):
+def _assert_softens(build, region, seed):
+    """Softening: -dK is positive semi-definite (energy lost for any displacement), checked
+    on four random displacements."""
+    intact = build({})
+    dK = build({region: 0.5}).K - intact.K
+    assert dK.nnz > 0
+    x = np.random.default_rng(seed).standard_normal((intact.n_dof, 4))
+    assert np.all(np.einsum("ij,ij->j", x, dK @ x) <= 1e-9 * abs(dK).max())
+
+
+def _assert_first_order_frequency_shift(build):
     """Rayleigh perturbation (e.g. Chopra, Dynamics of Structures, 10.14): for a small
     stiffness change dK, d(omega^2) = phi^T dK phi (phi mass-normalised); the eigen solution of
     the damaged model agrees to second order in the loss."""
-    intact, damaged = build1({}), build1({"block1.row2": 0.98})
+    intact, damaged = build({}), build({"block1.row2": 0.98})
     b0 = compute_modes(intact, max_modes=6)
     b1 = compute_modes(damaged, max_modes=6)
     dK = damaged.K - intact.K
@@ -73,15 +81,29 @@ def test_first_order_frequency_shift(build1):
     assert checked >= 2
 
 
+def test_intact_build_is_the_plain_model(build1, block_model):
+    _assert_same_matrices(build1({}), block_model)
+
+
+def test_one_column_touches_only_its_own_nodes(build1):
+    intact, damaged, dK, xr = _column_change(build1)
+    # stiffness only: the Timoshenko mass depends on E/G, unchanged up to round-off
+    assert abs(damaged.M - intact.M).max() <= 1e-14 * abs(intact.M).max()
+    xyz = intact.node_xyz[_touched_nodes(intact, dK)]
+    # the column's own nodes and the deck node its top is rigidly linked to
+    np.testing.assert_allclose(xyz[:, 0], xr, atol=1e-9)
+    np.testing.assert_allclose(xyz[:, 1], D.column_line_y, atol=1e-9)
+    _assert_linear_in_the_loss(build1, intact, dK)
+
+
+def test_first_order_frequency_shift(build1):
+    _assert_first_order_frequency_shift(build1)
+
+
 @pytest.mark.parametrize("region", ["block2.span1", "block3.span2.right", "pin1", "pin2",
                                     "block1.row1", "block3.row3.right"])  # fmt: skip
 def test_every_kind_of_region_softens_something(build3, region):
-    intact = build3({})
-    dK = build3({region: 0.5}).K - intact.K
-    assert dK.nnz > 0
-    # softening: -dK is positive semi-definite (energy lost for any displacement)
-    x = np.random.default_rng(0).standard_normal((intact.n_dof, 4))
-    assert np.all(np.einsum("ij,ij->j", x, dK @ x) <= 1e-9 * abs(dK).max())
+    _assert_softens(build3, region, seed=0)
 
 
 def test_regions_and_errors():
@@ -127,18 +149,13 @@ def test_solid_intact_build_is_the_plain_model(solid1):
     from bridge_solver.models.viaduct_solid import solid_viaduct
 
     plain = solid_viaduct(D, 1, 1.0)
-    m = solid1({})
-    assert (m.K != plain.K).nnz == 0
-    assert (m.M != plain.M).nnz == 0
+    _assert_same_matrices(solid1({}), plain)
 
 
 def test_solid_column_touches_only_its_own_bricks(solid1):
-    intact, damaged = solid1({}), solid1({"block1.row2.left": 0.9})
-    dK = damaged.K - intact.K
-    assert dK.nnz > 0
+    intact, damaged, dK, xr = _column_change(solid1)
     assert (damaged.M != intact.M).nnz == 0  # hex8 mass does not depend on E
     xyz = intact.node_xyz[_touched_nodes(intact, dK)]
-    xr = block_origin(D, 0) + column_rows_x(D)[1]
     # the nodes of the column's bricks: inside its section, from the footing to the soffit
     assert np.all(np.abs(xyz[:, 0] - xr) <= D.column_bx / 2 + 1e-9)
     assert np.all(np.abs(xyz[:, 1] - D.column_line_y) <= D.column_by / 2 + 1e-9)
@@ -146,33 +163,15 @@ def test_solid_column_touches_only_its_own_bricks(solid1):
     # the base nodes are fixed (no DOFs): the lowest touched is the first level of 1 m bricks
     assert xyz[:, 2].min() == pytest.approx(1.0)
     assert xyz[:, 2].max() == pytest.approx(D.deck_top - D.beam_depth)
-    dK2 = solid1({"block1.row2.left": 0.8}).K - intact.K
-    assert abs(dK2 - 2 * dK).max() <= 1e-9 * abs(dK).max()
+    _assert_linear_in_the_loss(solid1, intact, dK)
 
 
 @pytest.mark.parametrize("region", ["block1.span1", "block2.span2.right", "pin1",
                                     "block2.row3", "block1.row1.right"])  # fmt: skip
 def test_solid_regions_soften_something(solid2, region):
-    intact = solid2({})
-    dK = solid2({region: 0.5}).K - intact.K
-    assert dK.nnz > 0
-    x = np.random.default_rng(1).standard_normal((intact.n_dof, 4))
-    assert np.all(np.einsum("ij,ij->j", x, dK @ x) <= 1e-9 * abs(dK).max())
+    _assert_softens(solid2, region, seed=1)
 
 
 def test_solid_first_order_frequency_shift(solid1):
     """Rayleigh perturbation, as for the frame (Chopra 10.14): d(omega^2) = phi^T dK phi."""
-    intact, damaged = solid1({}), solid1({"block1.row2": 0.98})
-    b0 = compute_modes(intact, max_modes=6)
-    b1 = compute_modes(damaged, max_modes=6)
-    dK = damaged.K - intact.K
-    checked = 0
-    for i in range(6):
-        phi = b0.phi[:, i]
-        predicted = phi @ (dK @ phi)
-        actual = b1.omega[i] ** 2 - b0.omega[i] ** 2
-        assert actual <= 1e-9 * b0.omega[i] ** 2
-        if abs(predicted) > 1e-4 * b0.omega[i] ** 2:
-            assert actual == pytest.approx(predicted, rel=0.05)
-            checked += 1
-    assert checked >= 2
+    _assert_first_order_frequency_shift(solid1)
