@@ -202,6 +202,22 @@ class FmuSlave:
         """Load the binary (fmpy), instantiate; set ``_fmu`` and ``_c``."""
         raise NotImplementedError
 
+    def _load(self, slave: Any, model_identifier: str, function: str, **kwargs: Any) -> None:
+        """``_instantiate``'s common part: the fmpy ``slave`` class loads the binary, its
+        ``instantiate(**kwargs)`` calls the version's ``function``; a failure is an
+        :class:`FmuCallError` naming it, with the FMU's messages."""
+        self._fmu = slave(
+            guid=self.md.guid,
+            unzipDirectory=self._unzip,
+            modelIdentifier=model_identifier,
+            instanceName=self.instance,
+        )
+        try:
+            self._fmu.instantiate(**kwargs)
+        except Exception as exc:
+            raise FmuCallError(function, 3, self.instance, list(self.messages)) from exc
+        self._c = self._fmu.component
+
     def _bind(self) -> Functions:
         from cosim.fmu.functions import bind
 
@@ -212,7 +228,16 @@ class FmuSlave:
         raise NotImplementedError
 
     def _initialise(self, start_time: float, parameters: Mapping[str, float]) -> None:
-        """Parameters, initialisation mode in and out (close on failure)."""
+        """The version's initialisation calls (:meth:`_initialisation`); on any failure the
+        instance is closed before the error goes on."""
+        try:
+            self._initialisation(start_time, parameters)
+        except BaseException:
+            self.close()
+            raise
+
+    def _initialisation(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        """Parameters, initialisation mode in and out, in the version's order."""
         raise NotImplementedError
 
     def _step(self, time: float, dt: float) -> int:
@@ -223,7 +248,7 @@ class FmuSlave:
         """Version-specific checks after a successful step (FMI 3.0: early return)."""
 
     def _free_instance(self) -> None:
-        raise NotImplementedError
+        self._fmu.freeInstance()
 
     def set_parameters(self, values: Mapping[str, float]) -> None:
         """Set scalar variables by name (parameters before initialisation)."""

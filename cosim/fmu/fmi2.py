@@ -25,7 +25,7 @@ from fmpy.fmi2 import (
 from numpy.typing import NDArray
 
 from cosim.fmu.base import FmuSlave, _Buffer
-from cosim.fmu.errors import FmuCallError, FmuError
+from cosim.fmu.errors import FmuError
 from cosim.fmu.functions import FMI2
 
 __all__ = ["Fmi2Slave"]
@@ -47,17 +47,7 @@ class Fmi2Slave(FmuSlave):
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._callbacks = cb  # kept alive as long as the instance
-        self._fmu = FMU2Slave(
-            guid=self.md.guid,
-            unzipDirectory=self._unzip,
-            modelIdentifier=model_identifier,
-            instanceName=self.instance,
-        )
-        try:
-            self._fmu.instantiate(callbacks=cb)
-        except Exception as exc:
-            raise FmuCallError("fmi2Instantiate", 3, self.instance, list(self.messages)) from exc
-        self._c = self._fmu.component
+        self._load(FMU2Slave, model_identifier, "fmi2Instantiate", callbacks=cb)
         self._log_status_categories()
 
     def _log_status_categories(self) -> None:
@@ -72,22 +62,18 @@ class Fmi2Slave(FmuSlave):
     def _io_args(self, buffer: _Buffer) -> tuple[Any, ...]:
         return (buffer.vr, buffer.n, buffer.buf)
 
-    def _initialise(self, start_time: float, parameters: Mapping[str, float]) -> None:
-        try:
-            self._call(
-                "fmi2SetupExperiment",
-                0,
-                ctypes.c_double(0.0),
-                ctypes.c_double(start_time),
-                0,
-                ctypes.c_double(0.0),
-            )
-            self.set_parameters(parameters)
-            self._call("fmi2EnterInitializationMode")
-            self._call("fmi2ExitInitializationMode")
-        except BaseException:
-            self.close()
-            raise
+    def _initialisation(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        self._call(
+            "fmi2SetupExperiment",
+            0,
+            ctypes.c_double(0.0),
+            ctypes.c_double(start_time),
+            0,
+            ctypes.c_double(0.0),
+        )
+        self.set_parameters(parameters)
+        self._call("fmi2EnterInitializationMode")
+        self._call("fmi2ExitInitializationMode")
 
     def set_parameters(self, values: Mapping[str, float]) -> None:
         """Set Real / Integer / Boolean variables by name (parameters before initialisation)."""
@@ -136,6 +122,3 @@ class Fmi2Slave(FmuSlave):
 
     def _derivative_call(self, vo: Any, no: int, vi: Any, ni: int, seed: Any, res: Any) -> int:
         return self.functions.fn["directional_derivative"](self._c, vo, no, vi, ni, seed, res)
-
-    def _free_instance(self) -> None:
-        self._fmu.freeInstance()

@@ -17,7 +17,7 @@ from typing import Any
 from fmpy.fmi3 import FMU3Slave, fmi3FMUState
 
 from cosim.fmu.base import FmuSlave, _Buffer
-from cosim.fmu.errors import FmuCallError, FmuError
+from cosim.fmu.errors import FmuError
 from cosim.fmu.functions import FMI3
 
 __all__ = ["Fmi3Slave"]
@@ -46,19 +46,8 @@ class Fmi3Slave(FmuSlave):
     _state_type = fmi3FMUState
 
     def _instantiate(self, model_identifier: str) -> None:
-        self._fmu = FMU3Slave(
-            guid=self.md.guid,
-            unzipDirectory=self._unzip,
-            modelIdentifier=model_identifier,
-            instanceName=self.instance,
-        )
-        try:
-            self._fmu.instantiate(logMessage=self._logger)
-        except Exception as exc:
-            raise FmuCallError(
-                "fmi3InstantiateCoSimulation", 3, self.instance, list(self.messages)
-            ) from exc
-        self._c = self._fmu.component
+        self._load(FMU3Slave, model_identifier, "fmi3InstantiateCoSimulation",
+                   logMessage=self._logger)  # fmt: skip
         # No state is set before the current point only when the FMU cannot roll back.
         self._no_rollback = ctypes.c_bool(not self.capabilities.can_rollback)
         self._event = ctypes.c_bool()
@@ -78,21 +67,17 @@ class Fmi3Slave(FmuSlave):
     def _io_args(self, buffer: _Buffer) -> tuple[Any, ...]:
         return (buffer.vr, buffer.n, buffer.buf, buffer.n)
 
-    def _initialise(self, start_time: float, parameters: Mapping[str, float]) -> None:
-        try:
-            self.set_parameters(parameters)
-            self._call(
-                "fmi3EnterInitializationMode",
-                False,
-                ctypes.c_double(0.0),
-                ctypes.c_double(start_time),
-                False,
-                ctypes.c_double(0.0),
-            )
-            self._call("fmi3ExitInitializationMode")
-        except BaseException:
-            self.close()
-            raise
+    def _initialisation(self, start_time: float, parameters: Mapping[str, float]) -> None:
+        self.set_parameters(parameters)
+        self._call(
+            "fmi3EnterInitializationMode",
+            False,
+            ctypes.c_double(0.0),
+            ctypes.c_double(start_time),
+            False,
+            ctypes.c_double(0.0),
+        )
+        self._call("fmi3ExitInitializationMode")
 
     def set_parameters(self, values: Mapping[str, float]) -> None:
         """Set scalar Float / Int / UInt / Boolean variables by name."""
@@ -126,6 +111,3 @@ class Fmi3Slave(FmuSlave):
     def _derivative_call(self, vo: Any, no: int, vi: Any, ni: int, seed: Any, res: Any) -> int:
         fn = self.functions.fn["directional_derivative"]
         return fn(self._c, vo, no, vi, ni, seed, ni, res, no)
-
-    def _free_instance(self) -> None:
-        self._fmu.freeInstance()
