@@ -32,29 +32,20 @@ def open_slave(
 ) -> FmuSlave:
     """The initialised slave of the FMU's FMI version (2.0 or 3.0)."""
     version = read_description(fmu_path).fmiVersion
+    back_end: type[FmuSlave]
     if version.startswith("3."):
-        from cosim.fmu.fmi3 import Fmi3Slave
-
-        return Fmi3Slave(
-            fmu_path,
-            mapping,
-            inputs,
-            outputs,
-            parameters,
-            instance_name=instance_name,
-            check_outputs=check_outputs,
-        )
-    if version.startswith("2."):
-        from cosim.fmu.fmi2 import Fmi2Slave
-
-        return Fmi2Slave(
-            fmu_path,
-            mapping,
-            inputs,
-            outputs,
-            parameters,
-            instance_name=instance_name,
-            check_outputs=check_outputs,
-        )
-    msg = f"{fmu_path}: FMI {version} is not supported (FMI 2.0 and 3.0 are)"
-    raise FmuError(msg)
+        from cosim.fmu.fmi3 import Fmi3Slave as back_end
+    elif version.startswith("2."):
+        from cosim.fmu.fmi2 import Fmi2Slave as back_end
+    else:
+        msg = f"{fmu_path}: FMI {version} is not supported (FMI 2.0 and 3.0 are)"
+        raise FmuError(msg)
+    return back_end(
+        fmu_path,
+        mapping,
+        inputs,
+        outputs,
+        parameters,
+        instance_name=instance_name,
+        check_outputs=check_outputs,
+    )
