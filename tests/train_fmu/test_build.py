@@ -44,6 +44,32 @@ def test_cache_returns_the_same_file_without_rebuilding(tmp_path: Path) -> None:
     assert copy.read_bytes() == first.read_bytes()
 
 
+def test_cache_key_covers_the_compile_flags_and_every_source(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The flags are literal in build.py's _compile, so build.py must be a hashed source: an
+    # edited flag (or any edited source) is a new key, never the old cached binary.
+    from train_fmu import build
+
+    assert Path(build.__file__).resolve() in build._SOURCES
+    assert '"-O2"' in Path(build.__file__).read_text()
+    copies = []
+    for i, src in enumerate(build._SOURCES):
+        copy = tmp_path / f"{i}-{src.name}"
+        copy.write_bytes(src.read_bytes())
+        copies.append(copy)
+    monkeypatch.setattr(build, "_SOURCES", tuple(copies))
+    key = build.source_hash(1)
+    assert key != build.source_hash(2)
+    for copy in copies:
+        original = copy.read_bytes()
+        edited = original.replace(b'"-O2"', b'"-O3"')
+        copy.write_bytes(edited if edited != original else original + b"\n")
+        assert build.source_hash(1) != key, copy.name
+        copy.write_bytes(original)
+    assert build.source_hash(1) == key
+
+
 @pytest.mark.parametrize("n_cars", [0, 33, 2.5])
 def test_n_cars_out_of_range_is_rejected(tmp_path: Path, n_cars: int) -> None:
     with pytest.raises(FmuBuildError, match=rf"n_cars = {n_cars}, must be an integer in 1\.\.32"):
