@@ -255,7 +255,16 @@ def test_fmu_without_state_and_forced_implicit_is_refused(
 def test_bad_output_or_failing_step_stops_the_run_and_keeps_results(
     pythonfmu_fmus: dict[str, Path], tmp_path: Path, parameter: str, message: str
 ) -> None:
-    vehicle = _quarter_car_vehicle(pythonfmu_fmus["quarter_car"])
+    _assert_fails_at_0_1_s_keeping_results(pythonfmu_fmus["quarter_car"], tmp_path, parameter,
+                                           message)  # fmt: skip
+
+
+def _assert_fails_at_0_1_s_keeping_results(
+    fmu: Path, tmp_path: Path, parameter: str, message: str
+) -> None:
+    """The quarter car told (``parameter`` = 0.1 s) to misbehave from t = 0.1 s: the run
+    fails with ``message`` (a regex) and keeps what it computed."""
+    vehicle = _quarter_car_vehicle(fmu)
     vehicle["parameters"] = {parameter: 0.1}
     data = _scenario(tmp_path, vehicle, contact={"law": "linear", "stiffness": KC})
     outcome, res = _run(data, tmp_path / "run")
@@ -311,13 +320,8 @@ def test_fmi3_quarter_car_matches_the_independent_ode_and_its_fmi2_twin(
 def test_fmi3_bad_output_or_failing_step_stops_the_run_and_keeps_results(
     pythonfmu3_fmus: dict[str, Path], tmp_path: Path, parameter: str, message: str
 ) -> None:
-    vehicle = _quarter_car_vehicle(pythonfmu3_fmus["quarter_car"])
-    vehicle["parameters"] = {parameter: 0.1}
-    data = _scenario(tmp_path, vehicle, contact={"law": "linear", "stiffness": KC})
-    outcome, res = _run(data, tmp_path / "run")
-    assert outcome.error is not None
-    assert re.search(message, str(outcome.error)), str(outcome.error)
-    assert res["time"].size == 101 and res["status"].startswith("failed at step 101")
+    _assert_fails_at_0_1_s_keeping_results(pythonfmu3_fmus["quarter_car"], tmp_path, parameter,
+                                           message)  # fmt: skip
 
 
 def test_fmi3_fmu_without_state_runs_explicitly(
