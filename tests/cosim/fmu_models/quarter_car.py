@@ -12,33 +12,19 @@ with the FMI 3.0 model ``quarter_car_fmi3.py``) of
 ``nan_after`` / ``fail_after`` (s) make it misbehave on purpose (bad-FMU tests).
 """
 
-import math
-
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
-from quarter_car_dynamics import trapezoidal_step
+from quarter_car_dynamics import STATE, QuarterCarModel, trapezoidal_step
 from units import add_units
 
-_STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
 
-
-class QuarterCar(Fmi2Slave):
+class QuarterCar(QuarterCarModel, Fmi2Slave):
     author = "cosim tests"
     description = "force-driven quarter car, kN / mm"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.m_body = 38000.0
-        self.m_hub = 2000.0
-        self.k_susp = 1.6e6
-        self.c_susp = 1.0e5
-        self.g = 9.81
-        self.track_offset = 700.0
-        self.nan_after = 1e9
-        self.fail_after = 1e9
-        self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
-        self.broken = 0.0
-        self.Fz = self.static_kN()
+        self.init_model()
         fixed = {"causality": Fmi2Causality.parameter, "variability": Fmi2Variability.fixed}
         for name in ("m_body", "m_hub", "k_susp", "c_susp", "g", "track_offset"):
             self.register_variable(Real(name, **fixed))
@@ -74,16 +60,6 @@ class QuarterCar(Fmi2Slave):
                  "k_susp": "N/m", "c_susp": "N.s/m", "g": "m/s2"}
         return add_units(super().to_xml(model_options), units)
 
-    def static_kN(self):
-        return (self.m_body + self.m_hub) * self.g / 1e3
-
-    def hub_z_mm(self):
-        return math.nan if self.broken else 1e3 * self.zh
-
-    def exit_initialization_mode(self):
-        self.ah = (1e3 * self.Fz - 1e3 * self.static_kN()) / self.m_hub
-        self.ab = 0.0
-
     def do_step(self, current_time, step_size):
         if current_time + step_size > self.fail_after + 1e-12:
             self.log(f"doStep at t = {current_time}: hub solver diverged", Fmi2Status.error)
@@ -94,8 +70,4 @@ class QuarterCar(Fmi2Slave):
         return True
 
     def _get_fmu_state(self):
-        return {name: getattr(self, name) for name in _STATE}
-
-    def _set_fmu_state(self, state):
-        for name, value in state.items():
-            setattr(self, name, value)
+        return {name: getattr(self, name) for name in STATE}

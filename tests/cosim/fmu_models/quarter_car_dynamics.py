@@ -1,4 +1,5 @@
-"""The quarter car's step, shared by the FMI 2.0 (pythonfmu) and FMI 3.0 (pythonfmu3) models.
+"""The quarter car's step and state, shared by the FMI 2.0 (pythonfmu) and FMI 3.0
+(pythonfmu3) models (:class:`QuarterCarModel`: everything but the FMI declarations).
 
 Trapezoidal rule (Newmark gamma = 1/2, beta = 1/4) of
 
@@ -8,6 +9,45 @@ Trapezoidal rule (Newmark gamma = 1/2, beta = 1/4) of
 on the attributes ``zh, zb, vh, vb, ah, ab`` (SI) of ``model``, with ``f`` the dynamic force
 (N) at the end of the step.
 """
+
+
+import math
+
+STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
+"""What a saved FMU state holds (besides the FMI 3.0 model's ``time``)."""
+
+
+class QuarterCarModel:
+    """The quarter car's parameters, state and arithmetic, for either version's slave class
+    (put first in its bases, so that its initialisation and state methods are the slave's)."""
+
+    def init_model(self):
+        """Parameters and the initial state (static equilibrium, the static load applied)."""
+        self.m_body = 38000.0
+        self.m_hub = 2000.0
+        self.k_susp = 1.6e6
+        self.c_susp = 1.0e5
+        self.g = 9.81
+        self.track_offset = 700.0
+        self.nan_after = 1e9
+        self.fail_after = 1e9
+        self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
+        self.broken = 0.0
+        self.Fz = self.static_kN()
+
+    def static_kN(self):
+        return (self.m_body + self.m_hub) * self.g / 1e3
+
+    def hub_z_mm(self):
+        return math.nan if self.broken else 1e3 * self.zh
+
+    def exit_initialization_mode(self):
+        self.ah = (1e3 * self.Fz - 1e3 * self.static_kN()) / self.m_hub
+        self.ab = 0.0
+
+    def _set_fmu_state(self, state):
+        for name, value in state.items():
+            setattr(self, name, value)
 
 
 def trapezoidal_step(model, f, h):

@@ -6,8 +6,6 @@ Units are declared the FMI 3.0 way (``<UnitDefinitions>`` with base units and fa
 make it misbehave on purpose (NaN output, failing step, ``terminateSimulation`` set).
 """
 
-import math
-
 from pythonfmu3 import (
     Float64,
     Fmi3Causality,
@@ -18,9 +16,8 @@ from pythonfmu3 import (
     Fmi3Variability,
     Unit,
 )
-from quarter_car_dynamics import trapezoidal_step
+from quarter_car_dynamics import STATE, QuarterCarModel, trapezoidal_step
 
-_STATE = ("zh", "zb", "vh", "vb", "ah", "ab", "Fz", "broken")
 _UNITS = {
     "kN": {"kg": 1, "m": 1, "s": -2, "factor": 1e3},
     "mm": {"m": 1, "factor": 1e-3},
@@ -33,25 +30,15 @@ _UNITS = {
 }
 
 
-class QuarterCar3(Fmi3Slave):
+class QuarterCar3(QuarterCarModel, Fmi3Slave):
     author = "cosim tests"
     description = "force-driven quarter car, kN / mm, FMI 3.0"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.register_units([Unit(name, **base) for name, base in _UNITS.items()])
-        self.m_body = 38000.0
-        self.m_hub = 2000.0
-        self.k_susp = 1.6e6
-        self.c_susp = 1.0e5
-        self.g = 9.81
-        self.track_offset = 700.0
-        self.nan_after = 1e9
-        self.fail_after = 1e9
+        self.init_model()
         self.terminate_after = 1e9
-        self.zh = self.zb = self.vh = self.vb = self.ah = self.ab = 0.0
-        self.broken = 0.0
-        self.Fz = self.static_kN()
         self.time = 0.0
         fixed = {"causality": Fmi3Causality.parameter, "variability": Fmi3Variability.fixed}
         for name, unit in (("m_body", "kg"), ("m_hub", "kg"), ("k_susp", "N/m"),
@@ -81,16 +68,6 @@ class QuarterCar3(Fmi3Slave):
                                        **out))
         self.register_variable(Float64("body.acc", unit="m/s2", getter=lambda: self.ab, **out))
 
-    def static_kN(self):
-        return (self.m_body + self.m_hub) * self.g / 1e3
-
-    def hub_z_mm(self):
-        return math.nan if self.broken else 1e3 * self.zh
-
-    def exit_initialization_mode(self):
-        self.ah = (1e3 * self.Fz - 1e3 * self.static_kN()) / self.m_hub
-        self.ab = 0.0
-
     def do_step(self, current_time, step_size):
         if current_time + step_size > self.fail_after + 1e-12:
             self.log(f"doStep at t = {current_time}: hub solver diverged", Fmi3Status.error)
@@ -104,8 +81,4 @@ class QuarterCar3(Fmi3Slave):
         return True
 
     def _get_fmu_state(self):
-        return {name: getattr(self, name) for name in (*_STATE, "time")}
-
-    def _set_fmu_state(self, state):
-        for name, value in state.items():
-            setattr(self, name, value)
+        return {name: getattr(self, name) for name in (*STATE, "time")}
