@@ -139,7 +139,13 @@ def test_implicit_cosim_equals_monolithic(case, acceleration, tmp_path):
         "max_iterations": 400,
         "tolerance": TIGHT,
     }
-    outcome = run_scenario(scenario(data, f"{name}-{acceleration}"), tmp_path, report=False)
+    assert_cosim_equals_monolithic(scenario(data, f"{name}-{acceleration}"), mono, tmp_path)
+
+
+def assert_cosim_equals_monolithic(s: Scenario, mono: dict, tmp_path: Path) -> None:
+    """The co-simulation of ``s`` has the monolithic solution's ``mono`` forces and bridge
+    accelerations within 1e-6, on a case that exercises the coupling."""
+    outcome = run_scenario(s, tmp_path, report=False)
     assert outcome.error is None
     got = read(outcome.results, mono["point_names"])
     assert got["force"].shape == mono["force"].shape

@@ -7,18 +7,15 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from cosim.monolithic import run_monolithic
-from cosim.runner import run_scenario
 from tests.cosim.test_coupling import (
     TIGHT,
     _continuous_case,
     _quick_case,
     _viaduct_case,
-    read,
-    rel_diff,
+    assert_cosim_equals_monolithic,
     scenario,
 )
 
@@ -45,13 +42,4 @@ def test_tracked_cosim_equals_monolithic(name, tmp_path):
     data = tracked(case, kind)
     mono = run_monolithic(scenario(json.loads(json.dumps(data)), name))
     data["coupling"] = {"acceleration": "newton", "max_iterations": 400, "tolerance": TIGHT}
-    outcome = run_scenario(scenario(data, name), tmp_path, report=False)
-    assert outcome.error is None
-    got = read(outcome.results, mono["point_names"])
-    assert got["force"].shape == mono["force"].shape
-    # the case exercises the coupling, no wheel lifts off (see test_coupling)
-    assert np.ptp(mono["force"]) > 100.0
-    assert np.min(mono["force"]) > 0.0
-    assert np.max(np.abs(mono["acceleration"])) > 1e-3
-    assert rel_diff(got["force"], mono["force"]) < 1e-6
-    assert rel_diff(got["acceleration"], mono["acceleration"]) < 1e-6
+    assert_cosim_equals_monolithic(scenario(data, name), mono, tmp_path)
