@@ -18,8 +18,6 @@ terms leave a tail below 1e-10 of the static deflection.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
@@ -28,24 +26,16 @@ from bridge_solver.full import FullOrderStepper
 from bridge_solver.modal import ModalStepper, compute_modes
 from bridge_solver.model import BridgeModel
 from bridge_solver.models.beams import simply_supported_beam
+from tests import closed_forms
 
 L, EI, MU = 25.0, 2.0e10, 1.5e4  # f1 = 2.90 Hz
 P, SPEED = 1.0e5, 50.0  # N (downwards), m/s: alpha = 0.345
 DT = 1e-3
 
 
-def fryba_deflection(x: float, t: np.ndarray, n_terms: int = 400) -> np.ndarray:
-    """Downward deflection at ``x`` (Fryba eq. 1.30, undamped), 0 <= t <= L/c."""
-    omega1 = (math.pi / L) ** 2 * math.sqrt(EI / MU)
-    big_omega = math.pi * SPEED / L
-    alpha = big_omega / omega1
-    j = np.arange(1, n_terms + 1)[:, None]
-    terms = (
-        np.sin(j * math.pi * x / L)
-        * (np.sin(j * big_omega * t) - (alpha / j) * np.sin(j**2 * omega1 * t))
-        / (j**2 * (j**2 - alpha**2))
-    )
-    return 2 * P * L**3 / (math.pi**4 * EI) * terms.sum(axis=0)
+def fryba_deflection(x: float, t: np.ndarray) -> np.ndarray:
+    """Downward deflection at ``x`` (Fryba eq. 1.30, undamped), 0 <= t <= L/c, 400 terms."""
+    return closed_forms.fryba_deflection(x, t, P, SPEED, L, EI, MU)
 
 
 @pytest.fixture(scope="module")

@@ -24,6 +24,7 @@ from cosim.errors import ScenarioError
 from cosim.moving_load import HSLM_A, HSLM_B_FORCE, hslm_a, hslm_b
 from cosim.runner import run_scenario
 from cosim.scenario import parse_scenario
+from tests.closed_forms import fryba_deflection
 
 L, MU, F0 = 20.0, 1.5e4, 4.0  # span m, kg/m, first bending frequency Hz
 EI = (2 * F0 * L**2 / math.pi) ** 2 * MU  # f1 = (pi / (2 L^2)) sqrt(EI / mu)  (beam theory)
@@ -139,23 +140,10 @@ def test_single_axle_matches_fryba(tmp_path: Path) -> None:
         on = t <= L / speed
         for name, x in (("mid", L / 2), ("quarter", L / 4)):
             w = f[f"observation/{name}/displacement"][()][on]
-            exact = -fryba_deflection(x, t[on], 1.0e5, speed)  # +z up, the load pushes down
+            # +z up, the load pushes down
+            exact = -fryba_deflection(x, t[on], 1.0e5, speed, L, EI, MU)
             # the bridge_solver tests bound the same stepper by 1 % of the peak (dt = 1 ms)
             assert np.abs(w - exact).max() < 0.01 * np.abs(exact).max(), name
-
-
-def fryba_deflection(x: float, t: np.ndarray, p: float, c: float, n: int = 400) -> np.ndarray:
-    """Downward deflection under one force ``p`` at speed ``c`` (Fryba eq. 1.30, undamped)."""
-    omega1 = (math.pi / L) ** 2 * math.sqrt(EI / MU)
-    big = math.pi * c / L
-    a = big / omega1
-    j = np.arange(1, n + 1)[:, None]
-    terms = (
-        np.sin(j * math.pi * x / L)
-        * (np.sin(j * big * t) - (a / j) * np.sin(j**2 * omega1 * t))
-        / (j**2 * (j**2 - a**2))
-    )
-    return 2 * p * L**3 / (math.pi**4 * EI) * terms.sum(axis=0)
 
 
 def modal_train_response(
