@@ -256,31 +256,30 @@ def _spacings(rows: list[dict[str, Any]]) -> list[float]:
         if _group(r) != HSLM_B:
             continue
         d = next((r[c] for c in HSLM_B_SPACING if _finite(r.get(c))), None)
-        if d is None and isinstance(r.get("vehicle.hslm_b"), dict):  # a whole-table axis
-            d = r["vehicle.hslm_b"].get("spacing")
-        if _finite(d):
+        if d is not None:
             out.add(float(d))
     return sorted(out)
 
 
 def _hslm_b_lines(rows: list[dict[str, Any]], f0: float) -> list[str]:
-    """The report's list of the HSLM-B resonance speeds (nothing without HSLM-B rows)."""
-    speeds = resonance_speeds(HSLM_B, rows, f0)
-    if not speeds:
+    """The report's list of the HSLM-B resonance speeds, one line per d, those outside the
+    swept speeds marked (nothing without HSLM-B rows)."""
+    by_label: dict[str, list[tuple[int, float]]] = {}
+    for label, i, vi in resonance_speeds(HSLM_B, rows, f0):
+        by_label.setdefault(label, []).append((i, vi))
+    if not by_label:
         return []
-    swept = [round(float(r[SPEED]) * 3.6, 6) for r in rows
-             if _group(r) == HSLM_B and _finite(r.get(SPEED))]  # fmt: skip
-    lo, hi = (min(swept), max(swept)) if swept else (math.nan, math.nan)
+    swept = [float(r[SPEED]) * 3.6 for r in rows if _group(r) == HSLM_B and _finite(r.get(SPEED))]
+    lo, hi = (round(min(swept), 6), round(max(swept), 6)) if swept else (-math.inf, math.inf)
+    span = f"; swept: {lo:g} to {hi:g} km/h" if swept else ""
     lines = [
-        f"Resonance speeds of HSLM-B, v_i = f0 d / i (EN 1991-2, 6.4.6.2; d the spacing of its "
-        f"point forces, E.1(2)); swept: {lo:g} to {hi:g} km/h:",
+        "Resonance speeds of HSLM-B, v_i = f0 d / i (EN 1991-2, 6.4.6.2; d the spacing of its "
+        f"point forces, E.1(2)){span}:",
         "",
     ]
-    for label, _, _ in speeds[:: len(ORDERS)]:
-        mine = [(i, vi) for lab, i, vi in speeds if lab == label]
-        text = ", ".join(
-            f"i = {i}: {vi:.1f} km/h" + ("" if lo <= vi <= hi else " (outside)") for i, vi in mine
-        )
+    for label, speeds in by_label.items():
+        text = ", ".join(f"i = {i}: {vi:.1f} km/h" + ("" if lo <= vi <= hi else " (outside)")
+                         for i, vi in speeds)  # fmt: skip
         lines.append(f"- {label}: {text}")
     return [*lines, ""]
 

@@ -172,3 +172,16 @@ def test_analyze_reads_a_table_with_hslm_b_rows(
     summary = json.loads(capsys.readouterr().out)
     assert summary["envelope"]["mid"]["HSLM-B"][-1] == [170.0, 2.7]
     assert not any("hslm_b" in k for w in summary["worst"] for k in w["axes"])  # outputs
+
+
+# without speeds the dynamic-factor figure has no line to put in its legend
+@pytest.mark.filterwarnings("ignore:No artists with labels found")
+def test_hslm_b_resonance_speeds_listed_without_a_speed_axis(tmp_path: Path) -> None:
+    rows = _hslm_b_rows()[:1]
+    for key in ("motion.speed", "motion.speed [km/h]"):
+        del rows[0][key]
+    path = tmp_path / "t.parquet"
+    write_table(path, rows, sweep_metadata("b", [], ["mid"]))
+    text = write_sweep_report(path, tmp_path / "r").read_text()
+    assert "E.1(2)):\n" in text  # no swept range to name
+    assert "- HSLM-B d=3 m: i = 1: 162.0 km/h, i = 2: 81.0 km/h, i = 3: 54.0 km/h\n" in text
