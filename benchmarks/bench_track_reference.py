@@ -13,8 +13,13 @@ time (user + system of the child) and the loop wall time (results.h5 ``wall_time
 the medians and their ratios to the first case (``base`` if given, else ``direct``), with the
 load average before and after. The machine is shared: read the ratios of one invocation.
 
+Each case first runs ``--warmup`` times untimed (default 1): a checkout's first run may solve
+the eigenproblem (its mode cache keys differ between commits) and build its kernels, which
+is not what a user's repeated run costs; with 2 repeats the median is the mean, so one cold
+run would move it by half its extra time.
+
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_track_reference.py [--repeat 2]
-        [--base /path/to/other/checkout] [--cases direct slab]
+        [--warmup 1] [--base /path/to/other/checkout] [--cases direct slab]
 """
 
 from __future__ import annotations
@@ -56,6 +61,8 @@ def run_case(checkout: Path, scenario: str, out: Path) -> tuple[float, float, fl
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2, help="runs per case (medians)")
+    parser.add_argument("--warmup", type=int, default=1,
+                        help="untimed runs per case first (mode cache, kernels)")  # fmt: skip
     parser.add_argument("--base", type=Path, default=None, help="another checkout to compare")
     parser.add_argument("--cases", nargs="+", default=["direct", "slab"],
                         choices=["direct", "slab"])  # fmt: skip
@@ -69,6 +76,11 @@ def main() -> None:
           f"{'loop wall (s)':>14}")  # fmt: skip
     per: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in cases}
     with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(args.warmup):
+            for name, checkout, scenario in cases:
+                run_case(checkout, scenario, Path(tmp) / f"warmup-{name}-{rep}")
+        print(f"load average after {args.warmup} untimed warm-up run(s) per case: "
+              f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")  # fmt: skip
         for rep in range(args.repeat):
             for name, checkout, scenario in cases:
                 out = Path(tmp) / f"{name}-{rep}"

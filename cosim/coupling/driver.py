@@ -88,9 +88,26 @@ class _Driver(ctypes.Structure):
         ("amat", _P), ("piv", _P), ("zsave", _P), ("znew", _P), ("work", _P),
         ("phi_d", _P), ("g_d", _P), ("rep", _P), ("rep_row", _P), ("f_d", _P), ("ipiv", _P),
         ("lu_store", _P), ("lu_offset", _P), ("lu_piv", _P), ("lu_tangent", _P),
-        ("lu_valid", _P), ("n_distinct", _N),
+        ("lu_valid", _P), ("n_distinct", _N), ("track", _P),
         ("err", _I), ("err_call", _I), ("err_status", _I), ("err_index", _N),
         ("err_value", _D), ("err_norm", _D),
+    )  # fmt: skip
+
+
+class _TrackSide(ctypes.Structure):
+    """``track_side`` of ``driver.c``: the tracked bridge (same order)."""
+
+    _fields_ = (
+        ("table", _P), ("step", _P), ("correct", _P), ("flexibility", _P),
+        ("n_dof", _N), ("nb", _N), ("n_bed", _N), ("alpha", _D),
+        ("keys", _P), ("n_keys", _N), ("x0_rows", _P), ("x_lo", _D), ("x_hi", _D),
+        ("coef", _P), ("elem_dofs", _P), ("row_of", _P), ("T", _P), ("n_rail", _N),
+        ("flex_scale", _D), ("Y", _P),
+        ("u", _P), ("v", _P), ("a", _P), ("bed", _P), ("load", _P),
+        ("fu", _P), ("fv", _P), ("fa", _P), ("fbed", _P), ("fload", _P),
+        ("full_force", _P), ("w_full", _P), ("change", _P), ("pending", _I),
+        ("weights", _P), ("dofs", _P), ("rows", _P), ("prev_rows", _P), ("prev_na", _N),
+        ("changed", _P), ("blocks", _P), ("c_rows", _P), ("c_tdof", _P), ("c_vals", _P),
     )  # fmt: skip
 
 
@@ -116,12 +133,13 @@ def driver_kernel() -> Any:
         path = build_kernels(source=SOURCE)
         lib = ctypes.CDLL(str(path))
         fn = lib.cosim_driver_block
-        layout = (ctypes.c_ssize_t * 3)()
+        layout = (ctypes.c_ssize_t * 4)()
         lib.cosim_driver_layout(layout)
     except (KernelBuildError, OSError, AttributeError) as exc:
         log.warning("coupling driver kernel unavailable, using the Python loop: %s", exc)
         return None
-    expected = (ctypes.sizeof(_Driver), _Driver.n_distinct.offset, ctypes.sizeof(_Block))
+    expected = (ctypes.sizeof(_Driver), _Driver.n_distinct.offset, ctypes.sizeof(_Block),
+                ctypes.sizeof(_TrackSide))  # fmt: skip
     if tuple(layout) != expected:  # a declaration out of step with driver.c: never call it
         log.warning("coupling driver kernel: layout %s, declared %s; using the Python loop",
                     tuple(layout), expected)  # fmt: skip
@@ -222,6 +240,7 @@ def unsupported_reason(plan: Any, vehicle: Any, bridge: Any, law: Any) -> str | 
     :class:`~cosim.coupling.config.CouplingPlan`), vehicle, bridge and contact law, or None
     if it can."""
     from bridge_solver.modal import ModalStepper
+    from bridge_solver.tracked import TrackedStepper
     from cosim.contact.laws import Hertz, LinearPenalty
     from cosim.fmu.fmi2 import Fmi2Slave
     from cosim.mapped_vehicle import MappedForceVehicle
@@ -241,11 +260,16 @@ def unsupported_reason(plan: Any, vehicle: Any, bridge: Any, law: Any) -> str | 
         return "a vehicle FMU without fmi2GetFMUstate/SetFMUstate"
     if [p.role for p in slave._in.ports] != ["force"] or slave._in.n != vehicle.wheels.n:
         return "vehicle inputs other than one force per wheel"
-    if type(bridge) is not ModalStepper:
-        return "a bridge solver other than the modal stepper (full order, or with track)"
-    if not bridge.uses_kernel:
+    if type(bridge) is TrackedStepper:
+        if bridge.kind != "modal":
+            return "a full-order bridge with its track"
+        if not bridge._lazy:
+            return "the tracked stepper's compiled kernel is not available"
+    elif type(bridge) is not ModalStepper:
+        return "a bridge solver other than the modal stepper (full order)"
+    elif not bridge.uses_kernel:
         return "the modal stepper's compiled kernels are not available"
-    if bridge._external is not None:
+    elif bridge._external is not None:
         return "an external load on the bridge (ambient excitation)"
     if not isinstance(law, LinearPenalty | Hertz):
         return f"the contact law {type(law).__name__}"
@@ -366,7 +390,13 @@ class BlockDriver:
         d.delta0 = arr(np.broadcast_to(interface.delta0, (n,)))
         rails = bridge._rails
         rails.check(np.zeros(n), wheels.rails)  # raises, naming what is wrong
-        d.offsets = arr(rails.rail_offsets(rails.rail_lines.take(wheels.rails)))
+        from bridge_solver.tracked import TrackedStepper
+
+        self.tracked = isinstance(bridge, TrackedStepper)
+        # the tracked stepper locates the contacts on their own rails (the modal one on the
+        # first rail of their line, which has the same nodes and DOFs)
+        lines = wheels.rails if self.tracked else rails.rail_lines.take(wheels.rails)
+        d.offsets = arr(rails.rail_offsets(lines))
         d.lo, d.hi = interface.bridge_extent
         from cosim.contact.laws import Hertz
 
@@ -396,19 +426,27 @@ class BlockDriver:
         d.group_start = arr(np.concatenate([[0], np.cumsum(sizes)]), np.intp)
         d.group_members = arr(np.concatenate(flexibility.groups), np.intp)
         # bridge
-        m = bridge.n_modes
-        d.table = bridge._table_ptr
+        if self.tracked:
+            m = bridge.n_bridge
+            self._track = self._track_side(bridge, n, arr)
+            d.track = ctypes.addressof(self._track)
+            phi_obs = bridge._obs_bridge
+            self._z = np.zeros((5, m))  # unused by the tracked bridge
+        else:
+            m = bridge.n_modes
+            d.table = bridge._table_ptr
+            d.transition = _ptr(bridge._integ.transition)
+            d.flex = arr(bridge._integ.flexibility)
+            d.mode_shapes = _address(bridge._kernels.mode_shapes)
+            d.hht_step = _address(bridge._kernels.hht_step)
+            d.sqrt_flex = arr(np.sqrt(bridge._integ.flexibility))
+            phi_obs = bridge._phi_obs
+            self._z = np.zeros((5, m))
         d.m = m
-        d.transition = _ptr(bridge._integ.transition)
-        d.flex = arr(bridge._integ.flexibility)
-        self._z = np.zeros((5, m))
         d.z = _ptr(self._z)
-        d.mode_shapes = _address(bridge._kernels.mode_shapes)
-        d.hht_step = _address(bridge._kernels.hht_step)
-        d.phi_obs = arr(bridge._phi_obs)
-        d.n_obs = bridge._phi_obs.shape[0]
+        d.phi_obs = arr(phi_obs)
+        d.n_obs = phi_obs.shape[0]
         self.n_obs = int(d.n_obs)
-        d.sqrt_flex = arr(np.sqrt(bridge._integ.flexibility))
         d.dsyrk = _scipy_function("cython_blas", "dsyrk")
         d.dgesv = _scipy_function("cython_lapack", "dgesv")
         # scratch
@@ -432,6 +470,63 @@ class BlockDriver:
         self._keep = keep
         self._d = d
         self.n_cars = vehicle.n_cars
+
+    def _track_side(self, bridge: Any, n: int, arr: Any) -> _TrackSide:
+        """The tracked stepper's kernels, tables and state for ``driver.c`` (``track_side``);
+        its state arrays (``u``, ``v``, ``a``, ``bed``, ``load`` and their full-step pairs)
+        are kept in ``self._track_state`` by address."""
+        hht = bridge._hht
+        kernel, rails = hht._kernel, bridge._rails
+        t = _TrackSide()
+        t.table = hht._table_ptr
+        t.step, t.correct, t.flexibility = (
+            _address(kernel.step), _address(kernel.correct), _address(kernel.flexibility)
+        )  # fmt: skip
+        n_dof = bridge.n_dof
+        t.n_dof, t.nb, t.n_bed = n_dof, bridge.n_bridge, bridge.track.bed_dof.size
+        t.alpha = hht.params.alpha
+        keys, x0_rows, t.x_lo, t.x_hi = rails.search_table
+        t.keys, t.n_keys, t.x0_rows = arr(keys), keys.size, arr(x0_rows)
+        t.coef = arr(rails.local_power_coefficients)
+        t.elem_dofs = arr(rails._elem_dofs, np.intp)
+        t.row_of = arr(hht._row, np.intp)
+        t.T, t.n_rail, t.flex_scale = arr(hht._T), hht._T.shape[0], hht._flex_scale
+        t.Y = arr(hht._Y)
+        self._track_state: dict[int, NDArray] = {}
+        for name, size in (("u", n_dof), ("v", n_dof), ("a", n_dof), ("load", n_dof),
+                           ("bed", 3 * t.n_bed)):  # fmt: skip
+            for prefix in ("", "f"):
+                a = np.zeros(size)
+                self._track_state[_ptr(a)] = a
+                setattr(t, prefix + name, _ptr(a))
+        for name, shape, dtype in (
+            ("full_force", n, float), ("w_full", n, float), ("change", n, float),
+            ("weights", (n, 4), float), ("dofs", (n, 4), np.intp), ("rows", (n, 4), np.intp),
+            ("prev_rows", (n, 4), np.intp), ("changed", n, np.uint8),
+            ("blocks", n * n * 16, float), ("c_rows", 4 * n, np.intp),
+            ("c_tdof", 4 * n, np.intp), ("c_vals", 4 * n, float),
+        ):  # fmt: skip
+            setattr(t, name, arr(np.zeros(shape, dtype=dtype), dtype))
+        t.prev_na = -1
+        return t
+
+    def _track_in(self) -> None:
+        """The tracked stepper's state at t_n into the driver's arrays."""
+        bridge, t = self.bridge, self._track
+        bridge._materialize()
+        for name, value in (("u", bridge._u), ("v", bridge._v), ("a", bridge._a),
+                            ("load", bridge._load), ("bed", bridge._bed_state)):  # fmt: skip
+            self._track_state[getattr(t, name)][:] = np.ravel(value)
+
+    def _track_out(self) -> None:
+        """The driver's state back into the tracked stepper (no lazy step pending)."""
+        bridge, t = self.bridge, self._track
+        state = {name: self._track_state[getattr(t, name)].copy()
+                 for name in ("u", "v", "a", "load", "bed")}  # fmt: skip
+        bridge._u, bridge._v, bridge._a = state["u"], state["v"], state["a"]
+        bridge._load = state["load"]
+        bridge._bed_state = state["bed"].reshape(3, -1)
+        bridge._full = bridge._pending = bridge._snap = bridge._cache = None
 
     def advance(
         self, first: int, xs: NDArray, rs: NDArray
@@ -462,16 +557,22 @@ class BlockDriver:
             c.base, c.step, c.n = c.time, self.dt, 0
         d.clock_base, d.clock_step, d.clock_n = c.base, c.step, c.n
         d.fmu_state = self._slot.handle.value
-        self._z[:4] = bridge._z[:4]
+        if self.tracked:
+            self._track_in()
+        else:
+            self._z[:4] = bridge._z[:4]
         d.bridge_time = bridge.time
         d.step = first
         slave.messages.clear()
         done = int(self.kernel(ctypes.byref(d), rows, ctypes.byref(blk)))
         # ... and out again
         self._slot.handle.value = d.fmu_state
-        bridge._z[:4] = self._z[:4]
+        if self.tracked:
+            self._track_out()
+        else:
+            bridge._z[:4] = self._z[:4]
+            bridge._located = None
         bridge.time = d.bridge_time
-        bridge._located = None
         error = None if done == rows else self._error(first + done)
         c.n = d.clock_n
         if done:

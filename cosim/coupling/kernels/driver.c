@@ -39,6 +39,61 @@ typedef void (*dsyrk_t)(const char *, const char *, const int *, const int *, co
                         const double *, const int *, const double *, double *, const int *);
 typedef void (*dgesv_t)(const int *, const int *, double *, const int *, int *, double *,
                         const int *, int *);
+/* the tracked bridge's kernels (bridge_solver/kernels/track.c) */
+typedef void (*track_step_t)(const void *, const double *, const double *, const double *,
+                             const double *, const double *, const double *, double *, double *,
+                             double *, double *);
+typedef void (*track_correct_t)(const void *, const double *, ptrdiff_t, const ptrdiff_t *,
+                                const ptrdiff_t *, const double *, double *, double *, double *,
+                                double *);
+typedef void (*track_flex_t)(ptrdiff_t, ptrdiff_t, const double *, double, const ptrdiff_t *,
+                             const double *, const unsigned char *, double *, double *);
+
+/* A modal bridge with its full-order track (bridge_solver/tracked.py, TrackedStepper with
+ * ModalTrackHHT and its kernel), stepped as the Python stepper steps it: the first evaluation
+ * of a coupled step is a full step (cosim_track_step) from the state at t_n; a repeat with
+ * other forces is lazy, the rail under the contacts being the full step's plus G df; after
+ * convergence the state is the full step's corrected for df (cosim_track_correct) when the
+ * last evaluation was a repeat. The contacts are located as RailInterpolator.locate_checked
+ * does (search keys, Hermite coefficient rows) and their flexibility is gathered as
+ * ModalTrackHHT.contact_flexibility does (blocks of T kept while a contact's rows stay). */
+typedef struct {
+    const void *table;        /* track_step_table of track.c */
+    track_step_t step;
+    track_correct_t correct;
+    track_flex_t flexibility;
+    ptrdiff_t n_dof, nb, n_bed; /* coupled coordinates, bridge coordinates (modes), bed springs */
+    double alpha;
+    /* the rail search (RailInterpolator.search_table, local_power_coefficients) */
+    const double *keys;
+    ptrdiff_t n_keys;
+    const double *x0_rows;    /* (n_keys + 1,) */
+    double x_lo, x_hi;
+    const double *coef;       /* (n_keys + 1, 4, 4) powers x slots */
+    const ptrdiff_t *elem_dofs; /* (n_keys + 1, 4) by first node (node -1: the last row) */
+    const ptrdiff_t *row_of;  /* (n_dof,) row of a rail DOF in T and Y */
+    const double *T;          /* (n_rail, n_rail) */
+    ptrdiff_t n_rail;
+    double flex_scale;
+    const double *Y;          /* (n_rail, nb + n_bed) */
+    /* the state at t_n (in/out; the caller reads the arrays these point to after a call) */
+    double *u, *v, *a, *bed, *load;
+    /* the full step of the current coupled step */
+    double *fu, *fv, *fa, *fbed, *fload;
+    double *full_force;       /* (n,) its contact forces (on the track: -F) */
+    double *w_full;           /* (n,) its rail displacement under the contacts */
+    double *change;           /* (n,) the last evaluation's forces minus the full step's */
+    int pending;              /* the last evaluation was a repeat: the state needs correcting */
+    /* the contacts of the step (scratch) */
+    double *weights;          /* (n, 4) */
+    ptrdiff_t *dofs, *rows;   /* (n, 4) */
+    ptrdiff_t *prev_rows;     /* (n, 4) the rows of the last flexibility */
+    ptrdiff_t prev_na;        /* -1: none yet */
+    unsigned char *changed;   /* (n,) */
+    double *blocks;           /* (n, n, 16) */
+    ptrdiff_t *c_rows, *c_tdof; /* (4 n,) the correction's terms */
+    double *c_vals;
+} track_side;
 
 enum {
     DRV_OK = 0,
@@ -138,6 +193,7 @@ typedef struct {
     double *lu_tangent;       /* (n,) the tangents they were made with */
     unsigned char *lu_valid;  /* (n_groups,) all 0 at the start */
     ptrdiff_t n_distinct;
+    track_side *track;        /* NULL: the modal bridge above; else the tracked one */
     /* ---- error report */
     int err;
     int err_call, err_status;
@@ -331,8 +387,54 @@ static int newton_solve(driver *d, ptrdiff_t nc, const double *t, const double *
     return 0;
 }
 
-/* The wheels on the bridge, their mode shapes, G_rail and the coupled block of this step;
- * returns the number of active wheels, -1 if the kernel refused them. */
+static ptrdiff_t coupled_block(driver *d, ptrdiff_t na, ptrdiff_t *nc_out);
+
+/* The tracked bridge's contacts (the active wheels at xa, offa): element, Hermite weights
+ * and DOFs as RailInterpolator.locate_checked and .dofs, their rows in T, and their
+ * flexibility G (na, na) into g_rail as ModalTrackHHT.contact_flexibility. */
+static void track_contacts(driver *d, ptrdiff_t na)
+{
+    track_side *t = d->track;
+    for (ptrdiff_t a = 0; a < na; ++a) {
+        double xc = d->xa[a] < t->x_lo ? t->x_lo : d->xa[a];
+        if (xc > t->x_hi) xc = t->x_hi;
+        const double key = xc + d->offa[a];
+        ptrdiff_t lo = 0, hi = t->n_keys; /* searchsorted(keys, key, side="right") */
+        while (lo < hi) {
+            const ptrdiff_t mid = lo + (hi - lo) / 2;
+            if (t->keys[mid] <= key) lo = mid + 1;
+            else hi = mid;
+        }
+        const double u = xc - t->x0_rows[lo];
+        const double pw[4] = {1.0, u, u * u, u * u * u};
+        const double *c = t->coef + lo * 16;
+        for (int j = 0; j < 4; ++j) {
+            double w = 0.0;
+            for (int k = 0; k < 4; ++k) w += pw[k] * c[4 * k + j];
+            t->weights[4 * a + j] = w;
+        }
+        const ptrdiff_t node = lo - 1 < 0 ? t->n_keys : lo - 1;
+        for (int j = 0; j < 4; ++j) {
+            const ptrdiff_t dof = t->elem_dofs[4 * node + j];
+            t->dofs[4 * a + j] = dof;
+            t->rows[4 * a + j] = t->row_of[dof];
+        }
+    }
+    const int same_n = na == t->prev_na;
+    for (ptrdiff_t a = 0; a < na; ++a) {
+        int ch = !same_n;
+        for (int j = 0; j < 4 && !ch; ++j) ch = t->prev_rows[4 * a + j] != t->rows[4 * a + j];
+        t->changed[a] = (unsigned char)ch;
+    }
+    memcpy(t->prev_rows, t->rows, (size_t)(4 * na) * sizeof *t->rows);
+    t->prev_na = na;
+    if (na)
+        t->flexibility(na, t->n_rail, t->T, t->flex_scale, t->rows, t->weights, t->changed,
+                       t->blocks, d->g_rail);
+}
+
+/* The wheels on the bridge, their mode shapes (or track contacts), G_rail and the coupled
+ * block of this step; returns the number of active wheels, -1 if the kernel refused them. */
 static ptrdiff_t begin_step(driver *d, const double *x, ptrdiff_t *nc_out)
 {
     const ptrdiff_t n = d->n, m = d->m;
@@ -344,6 +446,10 @@ static ptrdiff_t begin_step(driver *d, const double *x, ptrdiff_t *nc_out)
             d->offa[na] = d->offsets[i];
             ++na;
         }
+    if (d->track) {
+        track_contacts(d, na);
+        return coupled_block(d, na, nc_out);
+    }
     if (na && d->mode_shapes(d->table, na, d->xa, d->offa, d->psi, d->same)) return -1;
     /* G_rail = psi diag(flex) psi^T: over the distinct contacts (an axle's wheels on rails
      * of one line share theirs), (psi sqrt(flex)) (psi sqrt(flex))^T */
@@ -385,6 +491,14 @@ static ptrdiff_t begin_step(driver *d, const double *x, ptrdiff_t *nc_out)
             d->g_rail[b * na + a] = g;
         }
     }
+    return coupled_block(d, na, nc_out);
+}
+
+/* The groups the bridge couples (with na active wheels and their G_rail) and their block
+ * S + G_rail; returns na. */
+static ptrdiff_t coupled_block(driver *d, ptrdiff_t na, ptrdiff_t *nc_out)
+{
+    const ptrdiff_t n = d->n;
     /* the groups the bridge couples, their wheels in ascending order */
     memset(d->group_coupled, 0, (size_t)d->n_groups);
     for (ptrdiff_t a = 0; a < na; ++a) d->group_coupled[d->group_of[d->active[a]]] = 1;
@@ -409,10 +523,88 @@ static ptrdiff_t begin_step(driver *d, const double *x, ptrdiff_t *nc_out)
     return na;
 }
 
+/* The tracked bridge with forces f on the active wheels (-f on the track): the full step
+ * (first evaluation of the step) or the lazy repeat; the rail displacement under them in wa. */
+static void track_evaluate(driver *d, ptrdiff_t na, const double *f, int first)
+{
+    track_side *t = d->track;
+    if (first) {
+        double *load = t->fload;
+        memset(load, 0, (size_t)t->n_dof * sizeof *load);
+        for (ptrdiff_t a = 0; a < na; ++a) {
+            const double fa = -f[d->active[a]];
+            t->full_force[a] = fa;
+            for (int j = 0; j < 4; ++j) load[t->dofs[4 * a + j]] += t->weights[4 * a + j] * fa;
+        }
+        t->step(t->table, t->u, t->v, t->a, t->bed, t->load, load, t->fu, t->fv, t->fa, t->fbed);
+        for (ptrdiff_t a = 0; a < na; ++a) {
+            double w = 0.0;
+            for (int j = 0; j < 4; ++j) w += t->fu[t->dofs[4 * a + j]] * t->weights[4 * a + j];
+            t->w_full[a] = w;
+            d->wa[a] = w;
+        }
+        t->pending = 0;
+        return;
+    }
+    for (ptrdiff_t a = 0; a < na; ++a) t->change[a] = -f[d->active[a]] - t->full_force[a];
+    for (ptrdiff_t a = 0; a < na; ++a) {
+        const double *g = d->g_rail + a * na;
+        double du = 0.0;
+        for (ptrdiff_t b = 0; b < na; ++b) du += g[b] * t->change[b];
+        d->wa[a] = t->w_full[a] + du;
+    }
+    t->pending = 1;
+}
+
+static void swap_ptr(double **x, double **y)
+{
+    double *tmp = *x;
+    *x = *y;
+    *y = tmp;
+}
+
+/* The step is done with forces f: the full step's state (corrected for the last repeat's
+ * force change) and its load become the state at t_n. */
+static void track_finish(driver *d, ptrdiff_t na, const double *f)
+{
+    track_side *t = d->track;
+    if (t->pending) {
+        const double scale = 1.0 + t->alpha;
+        ptrdiff_t k = 0;
+        for (ptrdiff_t a = 0; a < na; ++a)
+            for (int j = 0; j < 4; ++j) {
+                const ptrdiff_t dof = t->dofs[4 * a + j];
+                if (dof < t->nb) continue; /* a fixed DOF's slot: weight 0 on DOF 0 */
+                t->c_rows[k] = t->row_of[dof];
+                t->c_tdof[k] = dof - t->nb;
+                t->c_vals[k] = scale * t->weights[4 * a + j] * t->change[a];
+                ++k;
+            }
+        t->correct(t->table, t->Y, k, t->c_rows, t->c_tdof, t->c_vals, t->fu, t->fv, t->fa,
+                   t->fbed);
+        double *load = t->fload;
+        memset(load, 0, (size_t)t->n_dof * sizeof *load);
+        for (ptrdiff_t a = 0; a < na; ++a) {
+            const double fa = -f[d->active[a]];
+            for (int j = 0; j < 4; ++j) load[t->dofs[4 * a + j]] += t->weights[4 * a + j] * fa;
+        }
+        t->pending = 0;
+    }
+    swap_ptr(&t->u, &t->fu);
+    swap_ptr(&t->v, &t->fv);
+    swap_ptr(&t->a, &t->fa);
+    swap_ptr(&t->bed, &t->fbed);
+    swap_ptr(&t->load, &t->fload);
+}
+
+static int finish_evaluation(driver *d, const double *z, const double *r, const double *w,
+                             double *delta, double *h, double *tang);
+
 /* One evaluation with input forces f: vehicle step, bridge step, rail displacement, the
  * penetration and the law. 0 or -1 (d->err set). */
 static int evaluate(driver *d, ptrdiff_t na, const double *f, double t_fmu, const double *r,
-                    double *z, double *vz, double *w, double *delta, double *h, double *tang)
+                    double *z, double *vz, double *w, double *delta, double *h, double *tang,
+                    int first)
 {
     const ptrdiff_t n = d->n, m = d->m;
     for (ptrdiff_t i = 0; i < n; ++i) d->in_buf[i] = d->in_scale[i] == 1.0 ? f[i] : f[i] / d->in_scale[i];
@@ -440,6 +632,12 @@ static int evaluate(driver *d, ptrdiff_t na, const double *f, double t_fmu, cons
             d->err = DRV_BRIDGE;
             return -1;
         }
+    if (d->track) {
+        track_evaluate(d, na, f, first);
+        for (ptrdiff_t i = 0; i < n; ++i) w[i] = 0.0;
+        for (ptrdiff_t a = 0; a < na; ++a) w[d->active[a]] = d->wa[a];
+        return finish_evaluation(d, z, r, w, delta, h, tang);
+    }
     double *load = d->z + 4 * m;
     const ptrdiff_t k = d->n_distinct;
     for (ptrdiff_t j = 0; j < k; ++j) d->f_d[j] = 0.0;
@@ -466,6 +664,14 @@ static int evaluate(driver *d, ptrdiff_t na, const double *f, double t_fmu, cons
     }
     for (ptrdiff_t i = 0; i < n; ++i) w[i] = 0.0;
     for (ptrdiff_t a = 0; a < na; ++a) w[d->active[a]] = d->rep[a] >= 0 ? d->wa[d->rep[a]] : 0.0;
+    return finish_evaluation(d, z, r, w, delta, h, tang);
+}
+
+/* The penetration delta0 + w + r - z and the contact law. */
+static int finish_evaluation(driver *d, const double *z, const double *r, const double *w,
+                             double *delta, double *h, double *tang)
+{
+    const ptrdiff_t n = d->n;
     for (ptrdiff_t i = 0; i < n; ++i) {
         delta[i] = d->delta0[i] + w[i] + r[i] - z[i];
         if (!isfinite(delta[i])) {
@@ -520,7 +726,7 @@ ptrdiff_t cosim_driver_block(driver *d, ptrdiff_t rows, block *out)
             fail_call(d, CALL_GET_STATE, st);
             return s;
         }
-        memcpy(d->zsave, d->z, (size_t)(4 * m) * sizeof *d->z);
+        if (!d->track) memcpy(d->zsave, d->z, (size_t)(4 * m) * sizeof *d->z);
         const double t_fmu = clock_time(d);
         int have_pred = 0, done = 0;
         double f_norm = 0.0;
@@ -532,9 +738,9 @@ ptrdiff_t cosim_driver_block(driver *d, ptrdiff_t rows, block *out)
                     fail_call(d, CALL_SET_STATE, st);
                     return s;
                 }
-                memcpy(d->z, d->zsave, (size_t)(4 * m) * sizeof *d->z);
+                if (!d->track) memcpy(d->z, d->zsave, (size_t)(4 * m) * sizeof *d->z);
             }
-            if (evaluate(d, na, f, t_fmu, r, z, vz, w, delta, h, tang)) return s;
+            if (evaluate(d, na, f, t_fmu, r, z, vz, w, delta, h, tang, it == 1)) return s;
             const int conv_f = measure(n, f, h, d->f_abs, d->f_rel, &f_norm, &f_worst);
             int conv_d = 1;
             if (have_pred) {
@@ -569,6 +775,7 @@ ptrdiff_t cosim_driver_block(driver *d, ptrdiff_t rows, block *out)
             return s;
         }
         /* the step is done: both sides' time, the outputs */
+        if (d->track) track_finish(d, na, f);
         d->clock_n += 1;
         d->bridge_time += d->dt;
         d->step += 1;
@@ -580,7 +787,9 @@ ptrdiff_t cosim_driver_block(driver *d, ptrdiff_t rows, block *out)
         for (ptrdiff_t j = 0; j < p; ++j) {
             const double *restrict phi = d->phi_obs + j * m;
             for (int q = 0; q < 3; ++q) {
-                const double *restrict st_q = d->z + q * m;
+                const double *restrict st_q =
+                    d->track ? (q == 0 ? d->track->u : q == 1 ? d->track->v : d->track->a)
+                             : d->z + q * m;
                 double v = 0.0;
                 for (ptrdiff_t k = 0; k < m; ++k) v += phi[k] * st_q[k];
                 out->obs[(s * 3 + q) * p + j] = v;
@@ -607,11 +816,12 @@ ptrdiff_t cosim_driver_block(driver *d, ptrdiff_t rows, block *out)
     return rows;
 }
 
-/* sizeof(driver), offsetof(driver, n_distinct), sizeof(block): the Python side checks its
+/* sizeof(driver), offsetof(driver, n_distinct), sizeof(block), sizeof(track_side): the Python side checks its
  * ctypes declarations against these before the first call. */
 void cosim_driver_layout(ptrdiff_t *out)
 {
     out[0] = (ptrdiff_t)sizeof(driver);
     out[1] = (ptrdiff_t)offsetof(driver, n_distinct);
     out[2] = (ptrdiff_t)sizeof(block);
+    out[3] = (ptrdiff_t)sizeof(track_side);
 }
