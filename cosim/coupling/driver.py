@@ -6,13 +6,16 @@ the round trips between Python and the compiled sides (about 60 calls per iterat
 driver (``kernels/driver.c``) does the same arithmetic in the same order for a block of steps:
 it calls the vehicle FMU through the function pointers of its loaded binary (any FMI 2
 co-simulation FMU the force port accepts: the built-in train or a mapped third-party FMU with
-unit factors) and the modal bridge through the modal stepper's own compiled kernels, and
-returns the block's outputs as arrays for the observers.
+unit factors) and the bridge through its stepper's own compiled kernels, and returns the
+block's outputs as arrays for the observers.
 
 What it covers (:func:`unsupported_reason` says why anything else runs in Python): the implicit
 scheme with interface Newton and the two absolute/relative measures, a force-driven FMI 2
-vehicle with rollback, the modal stepper with its kernels and no external load, linear
-(linear, linearised-hertz) and Hertz contact laws, no communication sub-steps.
+vehicle with rollback, the modal stepper with its kernels and no external load or the modal
+bridge with its track (:class:`~bridge_solver.tracked.TrackedStepper`, slab or ballasted,
+with ``track.c``'s kernels: the full step, the lazy repeats and the correction as the stepper
+does them), linear (linear, linearised-hertz) and Hertz contact laws, no communication
+sub-steps.
 
 Built with gcc on first use and cached by content like the bridge kernels
 (:func:`bridge_solver.kernels.build_kernels`).

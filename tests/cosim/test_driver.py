@@ -42,10 +42,13 @@ def _quick(**changes) -> dict:
     return data
 
 
-def _viaduct_two_cars() -> dict:
+def _viaduct_two_cars(structure: str | None = None) -> dict:
     """2 cars onto the 3-block frame viaduct of the reference case, 40 modes, irregular rail
-    (the case of tests/cosim/test_coupling.py)."""
+    (the case of tests/cosim/test_coupling.py), the rail on the deck or on a track
+    ``structure`` (its default values)."""
     data = tomllib.loads((SCENARIOS / "shinkansen-viaduct.toml").read_text())
+    if structure is not None:
+        data["track"]["structure"] = {"kind": structure}
     data["vehicle"]["cars"] = 2
     data["bridge"]["modes"] = {"max_modes": 40}
     data["motion"]["start_position"] = -22.0
@@ -96,6 +99,9 @@ CASES = {
                                 "height": 2e-4}},
     ),
     "viaduct-2-cars": _viaduct_two_cars,
+    # the tracked modal stepper: a full step, lazy repeats, the correction after convergence
+    "viaduct-2-cars-slab": lambda: _viaduct_two_cars("slab"),
+    "viaduct-2-cars-ballasted": lambda: _viaduct_two_cars("ballasted"),
 }
 
 
@@ -146,6 +152,15 @@ def test_configurations_it_does_not_cover_run_in_python_and_say_why(tmp_path: Pa
         _run(data, tmp_path / "compiled", "compiled")
 
 
+def test_a_full_order_bridge_with_its_track_runs_in_python_and_says_why(tmp_path: Path) -> None:
+    data = _quick(bridge={"solver": "full", "rayleigh_frequencies_hz": [5.0, 50.0]},
+                  track={"structure": {"kind": "slab"}})  # fmt: skip
+    data["integrator"]["end_time"] = 0.05
+    _, _, attrs = _run(data, tmp_path / "auto", "auto")
+    assert attrs["coupling_driver"] == "python"
+    assert "full-order bridge with its track" in attrs["coupling_driver_reason"]
+
+
 # --------------------------------------------------------------------------- faults
 
 
@@ -165,6 +180,14 @@ def test_non_convergence_stops_both_drivers_at_the_same_step(tmp_path: Path) -> 
     # one iteration cannot meet the tolerance once a wheel is on the span (t > 0.167 s)
     data = _quick(coupling={"max_iterations": 1})
     data["integrator"]["end_time"] = 0.4
+    assert "did not converge at step" in _same_failure(data, tmp_path)
+
+
+def test_non_convergence_on_a_tracked_bridge_stops_both_drivers_at_the_same_step(tmp_path):
+    # on the slab track the wheels reach the modelled rails at 0.03 s: one iteration is
+    # not enough there (the repeat that would converge is lazy)
+    data = _viaduct_two_cars("slab")
+    data["coupling"] = {**data["coupling"], "max_iterations": 1}
     assert "did not converge at step" in _same_failure(data, tmp_path)
 
 

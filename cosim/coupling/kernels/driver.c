@@ -1,5 +1,6 @@
 /* The compiled coupled-step driver (cosim/coupling/driver.py): a block of implicit steps of a
- * force-driven FMI 2 vehicle on a modal bridge, interface Newton, in one call.
+ * force-driven FMI 2 vehicle on a modal bridge (alone, or with its full-order track: see
+ * track_side), interface Newton, in one call.
  *
  * Per step it does what the Python reference path does (cosim/coupling/schemes.py
  * ImplicitScheme with ports.ForcePort, flexibility.InterfaceFlexibility, accel.newton and two
