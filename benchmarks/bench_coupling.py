@@ -2,7 +2,7 @@
 
 Prints (never asserts):
 1. wall / simulated time of the quick scenario and of the reference scenario
-   (scenarios/shinkansen-viaduct.toml, frame viaduct) at dt = 1 ms and 10 ms, shortened to a
+   (scenarios/shinkansen-viaduct-direct.toml, frame viaduct) at dt = 1 ms and 10 ms, shortened to a
    short stretch of simulated time (--sim-time);
 2. implicit co-simulation wall time / monolithic (cosim.monolithic) wall time on the same case;
 3. mean and largest iterations per step for each acceleration of the implicit scheme.
@@ -116,7 +116,7 @@ def main() -> None:
         except ImportError:
             print("frame viaduct builder missing: reference scenario skipped")
         else:
-            ref = load("shinkansen-viaduct.toml")
+            ref = load("shinkansen-viaduct-direct.toml")
             # start with the first car 5 m before the rails (transition at -20 m): the short
             # run then covers the train entering the bridge instead of 75 m of rigid track
             ref["motion"]["start_position"] = -22.0

@@ -6,7 +6,11 @@ the Python loop (``coupling.driver = "python"``) and the compiled driver, side b
 per case: steps, iterations per step, CPU and wall time per step for both paths, their ratio,
 wall / simulated time, and the flop count of one coupled step as the driver does it (counted
 from the sizes: modes, wheels on the bridge, distinct contacts, iterations) with the floor
-it implies.
+it implies (modal bridges; "-" for a bridge with its track, whose count is not modelled).
+
+``reference`` is the reference case (since issue 13 on the slab track); ``viaduct-*`` are
+the direct rail's (``shinkansen-viaduct-direct.toml``, the reference before), and
+``viaduct-ballasted`` that case on the ballasted track (its default values).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_driver.py            # all cases
     python benchmarks/bench_driver.py --case reference --steps 3000
@@ -37,10 +41,11 @@ SCENARIOS = ROOT / "scenarios"
 CASES: dict[str, tuple[str, dict]] = {
     "reference": ("shinkansen-viaduct.toml", {}),
     "quick": ("quick.toml", {}),
-    "viaduct-1-car": ("shinkansen-viaduct.toml", {"vehicle.cars": 1}),
-    "viaduct-16-cars": ("shinkansen-viaduct.toml", {}),
+    "viaduct-1-car": ("shinkansen-viaduct-direct.toml", {"vehicle.cars": 1}),
+    "viaduct-16-cars": ("shinkansen-viaduct-direct.toml", {}),
+    "viaduct-ballasted": ("shinkansen-viaduct-direct.toml", {"track.structure.kind": "ballasted"}),
     "viaduct-32-cars": (
-        "shinkansen-viaduct.toml",
+        "shinkansen-viaduct-direct.toml",
         {"vehicle.cars": 32, "track.approach_length": 1000.0, "track.exit_length": 1000.0},
     ),
     "ttb-2d": ("ttb-2d.toml", {}),
@@ -102,11 +107,12 @@ def _loop(prepared, use_driver: bool, steps: int | None, count: bool):
     run_loop(vehicle, bridge, interface, scheme, settings, observers, None, driver)
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     sizes = None
-    if driver is not None:
+    if driver is not None and not driver.tracked:
         flex = scheme.port._linearisation_for(integ.dt).flexibility
         sizes = (flex.group_of, len(flex.groups), max(g.size for g in flex.groups),
                  fmu_step_flops(vehicle))  # fmt: skip
-    return n, cpu, wall, counter, bridge.n_modes, interface.wheels.n, integ.dt, interface, sizes
+    m = getattr(bridge, "n_modes", None)
+    return n, cpu, wall, counter, m, interface.wheels.n, integ.dt, interface, sizes
 
 
 def fmu_step_flops(vehicle) -> float:
@@ -197,7 +203,7 @@ def main() -> None:
     cases = args.case or list(CASES)
     print(f"load average {os.getloadavg()[0]:.1f}; OPENBLAS_NUM_THREADS="
           f"{os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")  # fmt: skip
-    print(f"{'case':16} {'steps':>6} {'it/st':>5} {'py us/st':>9} {'C us/st':>8} "
+    print(f"{'case':17} {'steps':>6} {'it/st':>5} {'py us/st':>9} {'C us/st':>8} "
           f"{'C wall':>7} {'ratio':>6} {'C w/sim':>7} {'kflop/st':>9} {'floor us':>8} "
           f"{'C/floor':>7}")
     for name in cases:
@@ -214,13 +220,16 @@ def main() -> None:
         finally:
             cc.close()
         it = counter.iterations / counter.steps
-        group_of, n_groups, group, fmu = sizes
-        active, distinct, coupled = counter.contacts(interface, group_of)
-        fl = flops_per_step(m, nw, n_groups, group, active, distinct, it, fmu, coupled)
-        floor_us = fl / _peak_flops() * 1e6
-        print(f"{name:16} {n:6d} {it:5.2f} {cpu_py / n * 1e6:9.1f} {cpu_c / n * 1e6:8.1f} "
+        flops = "        -        -       -"
+        if sizes is not None:
+            group_of, n_groups, group, fmu = sizes
+            active, distinct, coupled = counter.contacts(interface, group_of)
+            fl = flops_per_step(m, nw, n_groups, group, active, distinct, it, fmu, coupled)
+            floor_us = fl / _peak_flops() * 1e6
+            flops = f"{fl / 1e3:9.1f} {floor_us:8.1f} {cpu_c / n * 1e6 / floor_us:7.1f}"
+        print(f"{name:17} {n:6d} {it:5.2f} {cpu_py / n * 1e6:9.1f} {cpu_c / n * 1e6:8.1f} "
               f"{wall_c / n * 1e6:7.1f} {cpu_py / cpu_c:6.2f} {wall_c / (n * dt):7.3f} "
-              f"{fl / 1e3:9.1f} {floor_us:8.1f} {cpu_c / n * 1e6 / floor_us:7.1f}")  # fmt: skip
+              f"{flops}")  # fmt: skip
     if args.runs:
         _whole_runs(cases)
     print(f"load average {os.getloadavg()[0]:.1f} (us/st: CPU time of the loop per step; "

@@ -1,6 +1,6 @@
 """Cost of the track structure on the reference case: per bridge step, and per coupled step.
 
-1. The bridge stepper alone (``scenarios/shinkansen-viaduct.toml``: 3-block frame viaduct,
+1. The bridge stepper alone (``scenarios/shinkansen-viaduct-direct.toml``: 3-block frame viaduct,
    modal to 100 Hz) with each ``track.structure.kind``: microseconds per ``step``,
    ``contact_flexibility`` and ``rail_response`` for the wheels of the 16-car train that are on
    the rails when the first axle is at x = 80 m, moving 75 mm a step, and per coupled step
@@ -37,7 +37,7 @@ from cosim.bridge_factory import build_bridge, build_stepper
 from cosim.scenario import parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-REFERENCE = "shinkansen-viaduct.toml"
+REFERENCE = "shinkansen-viaduct-direct.toml"
 KINDS = ("direct", "slab", "ballasted")
 
 

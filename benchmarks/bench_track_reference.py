@@ -4,9 +4,10 @@ Runs ``cosim run <scenario> --no-ros`` as a separate process (what a user runs: 
 model, modes from the cache, loop, results and report) for
 
 - ``direct``: the reference case on the direct rail (``DIRECT``),
-- ``slab``: the reference case on the slab track (``SLAB``),
+- ``slab``: the reference case on the slab track (``SLAB``, the reference since issue 13),
 - ``base`` (with ``--base DIR``): the reference scenario of another checkout of this project
-  (e.g. the commit whose run time the slab track must stay within 1.5 x of), run from there,
+  (e.g. 7714e65, whose direct-rail reference run the slab track must stay within 1.5 x of),
+  run from there,
 
 interleaved ``--repeat`` times, and prints per run the process wall time, the process CPU
 time (user + system of the child) and the loop wall time (results.h5 ``wall_time_s``), then
@@ -37,8 +38,8 @@ from pathlib import Path
 import h5py
 
 ROOT = Path(__file__).resolve().parents[1]
-DIRECT = "scenarios/shinkansen-viaduct.toml"
-SLAB = "scenarios/shinkansen-viaduct-slab.toml"
+DIRECT = "scenarios/shinkansen-viaduct-direct.toml"
+SLAB = "scenarios/shinkansen-viaduct.toml"
 REFERENCE = "scenarios/shinkansen-viaduct.toml"  # a --base checkout's reference
 
 

@@ -27,7 +27,7 @@ from cosim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {
     "quick": (ROOT / "scenarios/quick.toml", 161.0),
-    "reference": (ROOT / "scenarios/shinkansen-viaduct.toml", 175.0),
+    "reference": (ROOT / "scenarios/shinkansen-viaduct-direct.toml", 175.0),
 }
 """Scenario and its wheel-on-contact mode (Hz, as `cosim validate` prints it)."""
 OFF = {"max_force_ratio": 1e9, "max_wheel_displacement": 1e9, "max_acceleration": 1e12}

@@ -1,8 +1,9 @@
 """How the reference case's modelling choices move the answer (docs/reference-case-settings.md).
 
 The modelling notes of the reference case name the settings that dominate the observation-point
-accelerations. This runs scenarios/shinkansen-viaduct.toml (dt = 1 ms, seed 1) varying one at a
-time and prints Markdown tables of max / RMS vertical acceleration (Gal, whole record,
+accelerations. This runs scenarios/shinkansen-viaduct-direct.toml (the reference case on the
+direct rail, the reference before issue 13; dt = 1 ms, seed 1) varying one at a time and
+prints Markdown tables of max / RMS vertical acceleration (Gal, whole record,
 unfiltered and 40 Hz low-passed):
 
 - modes kept: cut-off 50, 80, 100 Hz;
@@ -24,7 +25,7 @@ from cosim.runner import run_scenario
 from cosim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct.toml"
+REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct-direct.toml"
 BASE = tomllib.loads(REFERENCE.read_text())
 BASE["output"]["mcap"] = False
 

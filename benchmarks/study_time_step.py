@@ -1,6 +1,7 @@
 """Time-step and irregularity-seed study of the reference case (docs/time-step-study.md).
 
-Runs scenarios/shinkansen-viaduct.toml at dt = 0.01, 0.005, 0.002 and 0.001 s (one seed), then
+Runs scenarios/shinkansen-viaduct-direct.toml (the reference case on the direct rail, the
+reference before issue 13) at dt = 0.01, 0.005, 0.002 and 0.001 s (one seed), then
 several irregularity seeds at chosen steps, and prints Markdown tables of the maximum and RMS
 vertical acceleration (Gal) at the observation points, unfiltered and after the scenario's
 low-pass filter, with iterations, contact losses and wall time.
@@ -21,7 +22,7 @@ from cosim.runner import run_scenario
 from cosim.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct.toml"
+REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct-direct.toml"
 
 
 def run(dt: float, seed: int, out: Path) -> dict:

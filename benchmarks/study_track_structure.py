@@ -1,7 +1,7 @@
 """The reference case with each track structure and irregularity band, as statistics over seeds
 (docs/track-structure.md).
 
-Runs scenarios/shinkansen-viaduct.toml (no MCAP, no report) for every combination of
+Runs scenarios/shinkansen-viaduct-direct.toml (no MCAP, no report) for every combination of
 ``--kinds`` (track.structure.kind) and ``--bands`` ("1-80m": the reference's 1-80 m; an
 EN 13848 band name: its wavelengths) over ``--seeds`` irregularity seeds (the first band; the
 others over the first ``--sens-seeds`` seeds), then the sensitivities (slab track, the first
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct.toml"
+REFERENCE = ROOT / "scenarios" / "shinkansen-viaduct-direct.toml"
 POINTS = ("point-1", "point-2", "point-3")
 MEASURES = ("max_abs_gal", "rms_gal", "max_abs_gal_filtered", "rms_gal_filtered")
 #: Rail-roughness wavelengths (m) of the roughness rows: from the shortest that dt = 1 ms

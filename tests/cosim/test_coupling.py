@@ -105,7 +105,7 @@ def _continuous_case() -> dict:
 
 def _viaduct_case() -> dict:
     """2 cars onto the 3-block frame viaduct (reference scenario), its first 40 modes."""
-    data = tomllib.loads((SCENARIOS / "shinkansen-viaduct.toml").read_text())
+    data = tomllib.loads((SCENARIOS / "shinkansen-viaduct-direct.toml").read_text())
     data["vehicle"]["cars"] = 2
     data["bridge"]["modes"] = {"max_modes": 40}  # ~28 Hz; enough to exercise the coupling
     data["motion"]["start_position"] = -22.0  # rails (with transitions) start at -20 m

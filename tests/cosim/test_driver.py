@@ -44,9 +44,9 @@ def _quick(**changes) -> dict:
 
 def _viaduct_two_cars(structure: str | None = None) -> dict:
     """2 cars onto the 3-block frame viaduct of the reference case, 40 modes, irregular rail
-    (the case of tests/cosim/test_coupling.py), the rail on the deck or on a track
-    ``structure`` (its default values)."""
-    data = tomllib.loads((SCENARIOS / "shinkansen-viaduct.toml").read_text())
+    (the case of tests/cosim/test_coupling.py), the rail on the deck (the direct rail's
+    scenario) or on a track ``structure`` (its default values)."""
+    data = tomllib.loads((SCENARIOS / "shinkansen-viaduct-direct.toml").read_text())
     if structure is not None:
         data["track"]["structure"] = {"kind": structure}
     data["vehicle"]["cars"] = 2

@@ -34,6 +34,9 @@ def test_reference_scenario_matches_the_reference_case() -> None:
     assert s.track.approach_length == 500.0 and s.track.exit_length == 500.0
     assert s.integrator.dt == 0.001
     assert [o.name for o in s.observation] == ["point-1", "point-2", "point-3"]
+    # issue 13: the rail on the slab track, the irregularity in EN 13848's D1+D2 band
+    assert s.track.structure.kind == "slab"
+    assert s.track.irregularity.band == "D1+D2"
 
 
 def test_quick_scenario_is_small() -> None:

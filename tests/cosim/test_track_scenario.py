@@ -57,11 +57,10 @@ def test_en13848_bands():
     assert EN13848_BANDS["D1"] == (3.0, 25.0)
     assert EN13848_BANDS["D2"] == (25.0, 70.0)
     assert EN13848_BANDS["D3"] == (70.0, 150.0)
+    # the reference case's irregularity is the D1+D2 band (issue 13)
     data = load("shinkansen-viaduct.toml")
     irr = data["track"]["irregularity"]
-    for key in ("wavelength_min", "wavelength_max"):
-        irr.pop(key)
-    irr["band"] = "D1+D2"
+    assert irr["band"] == "D1+D2" and "wavelength_min" not in irr
     scenario = parse_scenario(data, "t", base_dir=SCENARIOS)
     assert scenario.track.irregularity.wavelengths == (3.0, 70.0)
     assert scenario.track.irregularity.band_label == "EN 13848 D1+D2, 3-70 m"
@@ -99,10 +98,12 @@ def test_pinned_tip_is_observed_where_named_and_a_misplaced_point_is_reported(ca
 
 
 def test_slab_reference_scenario_writes_out_the_sourced_defaults():
-    # scenarios/shinkansen-viaduct-slab.toml: the reference case with every track value given
-    # (with its source in the file); they are the models' defaults, and nothing else changed
-    slab = parse_scenario(load("shinkansen-viaduct-slab.toml"), "t", base_dir=SCENARIOS)
-    ref = parse_scenario(load("shinkansen-viaduct.toml"), "t", base_dir=SCENARIOS)
+    # scenarios/shinkansen-viaduct.toml: the reference case on the slab track with every track
+    # value given (with its source in the file); they are the models' defaults, and nothing
+    # but the track (structure, irregularity band) differs from the direct rail's case
+    slab = parse_scenario(load("shinkansen-viaduct.toml"), "t", base_dir=SCENARIOS)
+    ref = parse_scenario(load("shinkansen-viaduct-direct.toml"), "t", base_dir=SCENARIOS)
+    assert slab.track.structure.kind == "slab" and ref.track.structure.kind == "direct"
     given, default = track_spec(slab), TrackSpec(kind="slab", rail_EI=2.1e11 * 3.09e-5)
     assert (given.spacing, given.pad_k, given.pad_c) == (
         default.spacing, default.pad_k, default.pad_c)  # fmt: skip
