@@ -125,6 +125,7 @@ LOOPING = "--loop"
 
 SLOW = (
     "scenarios/shinkansen-viaduct.toml",  # the reference case (runs, eigen)
+    "scenarios/shinkansen-viaduct-direct.toml",  # the same on the direct rail
     "cosim sweep",
     "cosim traffic",
     "logs/shm-viaduct-ambient-",
@@ -153,9 +154,7 @@ def _reads(normal: str) -> list[tuple[str, str]]:
 
 
 def _uses_ros(normal: str) -> bool:
-    if normal == "cosim run scenarios/shinkansen-viaduct.toml" or normal.startswith(
-        "cosim run scenarios/shinkansen-viaduct.toml --dt"
-    ):
+    if normal.startswith("cosim run scenarios/shinkansen-viaduct") and "--no-ros" not in normal:
         return True  # ROS is on unless --no-ros
     return any(k in normal + " " for k in ROS) and "--no-ros" not in normal
 

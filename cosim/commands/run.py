@@ -23,7 +23,7 @@ class RunFailed(CosimError):
     epilog="\b\nExamples:\n  cosim run scenarios/quick.toml --no-ros\n"
     "  cosim run scenarios/quick.toml --no-ros --set motion.speed=80 --json\n"
     "  cosim run scenarios/quick.toml --no-ros --out logs/quick-run --overwrite\n"
-    "  cosim run scenarios/shinkansen-viaduct.toml --dt 0.002 --acceleration iqn-ils --json",
+    "  cosim run scenarios/shinkansen-viaduct-direct.toml --dt 0.002 --acceleration iqn-ils --json",
 )
 @click.argument("scenario", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
