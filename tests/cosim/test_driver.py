@@ -213,6 +213,25 @@ def test_non_finite_rail_motion_stops_both_drivers_at_the_same_step(tmp_path, mo
     assert "non-finite wheel or rail displacement at t = " in msg
 
 
+def test_non_finite_rail_motion_on_a_tracked_bridge_stops_both_drivers_at_the_same_step(
+    tmp_path, monkeypatch
+):
+    from bridge_solver.tracked import TrackedStepper
+
+    original = TrackedStepper.__init__
+
+    def poisoned(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        # NaN Hermite coefficients of the track's rail elements from x = 12 m (the driver
+        # locates the contacts with these tables too)
+        _, x0_rows, _, _ = self._rails.search_table
+        self._rails.local_power_coefficients[x0_rows >= 12.0] = np.nan
+
+    monkeypatch.setattr(TrackedStepper, "__init__", poisoned)
+    msg = _same_failure(_viaduct_two_cars("slab"), tmp_path)
+    assert "non-finite wheel or rail displacement at t = " in msg
+
+
 # --------------------------------------------------------------------------- observers
 
 
