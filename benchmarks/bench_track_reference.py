@@ -48,6 +48,8 @@ def run_case(checkout: Path, scenario: str, out: Path) -> tuple[float, float, fl
     env = {**os.environ, "PYTHONPATH": str(checkout), "OPENBLAS_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "cosim.cli", "run", scenario, "--no-ros", "--quiet",
            "--out", str(out)]  # fmt: skip
+    if checkout == ROOT:  # one run of seed 1 (the reference lists five seeds; older ones none)
+        cmd += ["--set", "track.irregularity.seeds=[]"]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=checkout, env=env, check=True, stdout=subprocess.DEVNULL)

@@ -30,11 +30,11 @@ Examples:
   cosim eigen scenarios/shinkansen-viaduct.toml --block 1 --modes 20 --json
   cosim build-fmu --cars 16 --out train.fmu
   cosim check-fmu train.fmu
-  cosim analyze logs/shinkansen-viaduct-*/run.mcap --lowpass 40
+  cosim analyze logs/shinkansen-viaduct-*/seed-1/run.mcap --lowpass 40
   cosim sweep scenarios/viaduct-hslm-sample.toml --workers 2
   cosim record /bridge/point_1/imu /clock -o capture.mcap
-  cosim play logs/shinkansen-viaduct-*/run.mcap --rate 1.0
-  cosim mcap-recover logs/shinkansen-viaduct-*/run.mcap   # closed copy of an unfinished file
+  cosim play logs/shinkansen-viaduct-*/seed-1/run.mcap --rate 1.0
+  cosim mcap-recover logs/shinkansen-viaduct-*/seed-1/run.mcap   # closed copy of an unfinished file
   cosim ambient scenarios/shm-ambient.toml --duration 60
   cosim oma logs/shm-viaduct-ambient-*/run.mcap --fmax 12
   cosim traffic scenarios/traffic-day.toml

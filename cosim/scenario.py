@@ -1208,7 +1208,10 @@ def summary(scenario: Scenario) -> list[str]:
         irr.kind
         if not isinstance(irr, PsdIrregularity)
         else (
-            f"psd {irr.spectrum} (seed {irr.seed}, {irr.band_label})"
+            f"psd {irr.spectrum} ("
+            + (f"seeds {', '.join(map(str, irr.seeds))}: one run each" if irr.seeds
+               else f"seed {irr.seed}")
+            + f", {irr.band_label})"
         )
     )
     if t.roughness is not None:

@@ -94,7 +94,7 @@ _AMBIENT = "cosim ambient scenarios/shm-ambient.toml --duration 60"
 _AMBIENT_600 = "cosim ambient scenarios/shm-ambient.toml --duration 600"
 _SWEEP = "cosim sweep scenarios/viaduct-hslm-sample.toml --workers 2"
 MADE_BY = {
-    "logs/shinkansen-viaduct-*/run.mcap": "cosim run scenarios/shinkansen-viaduct.toml",
+    "logs/shinkansen-viaduct-*/seed-1/run.mcap": "cosim run scenarios/shinkansen-viaduct.toml",
     "logs/shm-viaduct-ambient-*/run.mcap": _AMBIENT,
     "logs/shm-viaduct-ambient-*/results.h5": _AMBIENT,
     "logs/sweep-viaduct-hslm-sample/sweep.parquet": _SWEEP,

@@ -292,7 +292,7 @@ def analyze_cmd(
 @click.command(
     "mcap-recover",
     epilog=_examples(
-        "cosim mcap-recover logs/shinkansen-viaduct-*/run.mcap",
+        "cosim mcap-recover logs/shinkansen-viaduct-*/seed-1/run.mcap",
         "cosim mcap-recover run.mcap -o run-closed.mcap && cosim analyze run-closed.mcap",
     ),
 )
