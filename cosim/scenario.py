@@ -612,14 +612,18 @@ class Coupling(_Model):
     acceleration: Literal["constant", "aitken", "iqn-ils", "newton"] = "newton"
     """Acceleration of the implicit scheme's fixed-point iteration."""
     relaxation: Annotated[float, Field(gt=0, le=1)] = 0.5
-    """Constant under-relaxation factor, and Aitken's initial factor."""
+    """Constant under-relaxation factor, and Aitken's initial factor (IQN-ILS: iqn_relaxation)."""
     max_iterations: Annotated[int, Field(ge=1, le=10000)] = 50
     extrapolation: Literal["constant", "linear"] = "linear"
     """Input prediction of the explicit schemes."""
     iqn_reuse: Annotated[int, Field(ge=0)] = 0
     """Past steps whose IQN-ILS columns are reused."""
-    iqn_filter: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1e-10
-    """QR filter threshold of IQN-ILS."""
+    iqn_filter: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-2
+    """QR2 filter limit of IQN-ILS: a secant column less new than this fraction of its norm is
+    dropped (preCICE's recommended 1e-2; docs/coupling-stability.md, IQN-ILS)."""
+    iqn_relaxation: Annotated[float, Field(gt=0, le=1)] = 0.1
+    """IQN-ILS's under-relaxation of each step's first iteration, before any secant exists
+    (preCICE's robust 0.1: it contracts up to a loop gain of 19)."""
     substeps: Annotated[int, Field(ge=1, le=1000)] | None = None
     """Communication sub-steps per ``integrator.dt`` of the explicit schemes (None: the fewest
     that keep them stable, docs/coupling-stability.md; fewer are refused)."""

@@ -49,7 +49,7 @@ log = logging.getLogger(__name__)
 ACCELERATIONS: dict[str, Callable[[Any], Acceleration]] = {
     "constant": lambda c: ConstantRelaxation(c.relaxation),
     "aitken": lambda c: AitkenAcceleration(c.relaxation),
-    "iqn-ils": lambda c: IQNILSAcceleration(c.relaxation, c.iqn_reuse, c.iqn_filter),
+    "iqn-ils": lambda c: IQNILSAcceleration(c.iqn_relaxation, c.iqn_reuse, c.iqn_filter),
     "newton": lambda c: InterfaceNewton(),
 }
 """``coupling.acceleration`` -> constructor of the scenario's ``coupling`` settings."""

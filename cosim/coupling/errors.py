@@ -8,10 +8,13 @@ from cosim.errors import CosimError
 class ConvergenceError(CosimError):
     """An implicit step that did not converge within the iteration limit."""
 
-    def __init__(self, step: int, time: float, iterations: int, wheel: int, residual: float):
+    def __init__(
+        self, step: int, time: float, iterations: int, wheel: int, residual: float, hint: str = ""
+    ):
         super().__init__(
             f"coupling did not converge at step {step} (t = {time:.6f} s) after {iterations} "
             f"iterations: largest force residual {residual:.6g} N at wheel {wheel + 1}"
+            + (f"; {hint}" if hint else "")
         )
         self.step, self.time, self.iterations = step, time, iterations
         self.wheel, self.residual = wheel, residual

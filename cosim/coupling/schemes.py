@@ -113,6 +113,8 @@ class ImplicitScheme:
             self.max_iterations,
             worst.worst,
             worst.norm,
+            # what to use instead, where the acceleration knows its limits (IQN-ILS)
+            getattr(self.acceleration, "failure_hint", ""),
         )
 
     @property

@@ -71,9 +71,11 @@ def test_newton_is_exact_in_one_update_for_a_linear_problem() -> None:
 def test_iqn_ils_converges_within_n_plus_two_evaluations() -> None:
     # For a linear map, IQN-ILS reproduces the exact inverse Jacobian on the span of its n
     # secant columns (Degroote et al. 2009): exact after the (n+1)-th update at the latest.
+    # The theorem is for the unfiltered method: a filter drops columns that are only nearly
+    # dependent (test_iqn_ils_contact.py tests the default filter).
     n = 5
     _, _, H, exact = _problem(n)
-    x, evaluations = _iterate(IQNILSAcceleration(omega=0.1), H, np.zeros(n))
+    x, evaluations = _iterate(IQNILSAcceleration(omega=0.1, filter_eps=0.0), H, np.zeros(n))
     assert evaluations <= n + 2
     np.testing.assert_allclose(x, exact, rtol=1e-8)
 
@@ -108,8 +110,12 @@ def test_qr_filter_drops_a_dependent_column() -> None:
 
 @pytest.mark.parametrize("omega", [0.0, 1.5, -0.1])
 def test_relaxation_factor_out_of_range_is_refused(omega: float) -> None:
-    for cls in (ConstantRelaxation, AitkenAcceleration, IQNILSAcceleration):
-        with pytest.raises(ValueError, match=r"coupling\.relaxation"):
+    for cls, field in (
+        (ConstantRelaxation, "relaxation"),
+        (AitkenAcceleration, "relaxation"),
+        (IQNILSAcceleration, "iqn_relaxation"),
+    ):
+        with pytest.raises(ValueError, match=rf"coupling\.{field} ="):
             cls(omega)
 
 

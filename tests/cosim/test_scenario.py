@@ -164,6 +164,11 @@ MALFORMED: list[tuple[str, str, str]] = [
         "[coupling]\nrelaxation = 1.4",
         r"coupling\.relaxation: = 1\.4: .*less than or equal to 1",
     ),
+    (
+        "iqn-filter-out-of-range",
+        "[coupling]\niqn_filter = 1.0",
+        r"coupling\.iqn_filter: = 1\.0: .*less than 1",
+    ),
 ]
 
 

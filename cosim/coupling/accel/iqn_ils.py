@@ -2,10 +2,26 @@
 
 Degroote, Bathe & Vierendeels (2009), Computers & Structures 87: 793-801. With residual
 ``r = h - x``, the columns ``V = [r_k - r_{k-1}, ...]`` and ``W = [h_k - h_{k-1}, ...]``, the
-next input is ``x = h_k + W c`` where ``c`` minimises ``|V c + r_k|``. The least-squares
-problem is solved by a QR factorisation whose nearly dependent columns are dropped (filter
-QR1 of Haelterman et al. 2016: drop column i when ``|R_ii| < eps * |R|_2``). Columns of
-``reuse`` past steps may be kept.
+next input is ``x = h_k + W c`` where ``c`` minimises ``|V c + r_k|``. Columns of ``reuse``
+past steps may be kept.
+
+Filter. The least-squares problem keeps only columns that bring new directions: the QR2
+filter of Haelterman et al. (2016), Computers & Structures 171: 9-17, as preCICE implements
+it (``src/acceleration/impl/QRFactorization.cpp``): columns are orthogonalised newest first
+and one is dropped when the part of it orthogonal to the kept ones is below ``filter_eps``
+times its own norm. preCICE's documentation (configuration-acceleration) recommends QR2 with
+a limit of 1e-2 to 1e-3; the default here is 1e-2. The earlier filter (QR1 against the whole
+``R``, 1e-10) kept columns up to a condition number of about 1e10: near convergence the
+least-squares solution then fits the evaluations' round-off (1e-10 N on 6e4 N forces) with
+large, nearly cancelling combinations of the first iterations' columns (1e4-1e5 N, some of
+them from iterates where a contact had opened), and the update carried 1e-3-1e-2 N of noise,
+above the force tolerance: the step stalled (issue 13, docs/coupling-stability.md).
+
+First iteration. Before any secant exists the update is an under-relaxed fixed-point step
+``x + omega r``. With a stiff contact on a flexible rail the loop gain ``rho(dh/dF)`` reaches
+5-6 (slab track, dt = 2 ms), where ``omega = 0.5`` multiplies the error by
+``|1 - omega (1 + gain)|`` = 2-2.6 and the second iterate lifts wheels off the rail; 0.1
+(preCICE's "robust choice" of initial relaxation) contracts it for a gain up to 19.
 """
 
 from __future__ import annotations
@@ -17,32 +33,74 @@ from numpy.typing import NDArray
 
 from cosim.coupling.ports import Linearisation
 
+DEFAULT_RELAXATION = 0.1
+"""Under-relaxation of each step's first iteration (preCICE: "0.1 is a robust choice")."""
+
+DEFAULT_FILTER = 1e-2
+"""QR2 filter limit (preCICE: "start with a limit of 1e-3 or 1e-2 and QR2")."""
+
+FAILURE_HINT = (
+    "IQN-ILS builds its Jacobian from secants and cannot follow contacts that open and close "
+    "between iterations at this loop gain: use coupling.acceleration = 'newton' (the exact "
+    "linearisation) or a smaller integrator.dt (docs/coupling-stability.md, IQN-ILS)"
+)
+"""What a run stopped by a non-converged IQN-ILS step says to do (one clause)."""
+
+
+def qr2_columns(V: NDArray, eps: float) -> NDArray:
+    """Indices of the columns of ``V`` (newest first) that the QR2 filter keeps.
+
+    Each column is orthogonalised against the kept newer ones (classical Gram-Schmidt, once
+    repeated, which makes it orthogonal to working precision); it is kept when the remaining
+    part is at least ``eps`` times its norm. At most as many columns as rows are kept.
+    """
+    rows = V.shape[0]
+    basis = np.zeros((rows, 0))
+    keep: list[int] = []
+    for j in range(V.shape[1]):
+        if len(keep) == rows:
+            break
+        v = V[:, j].copy()
+        norm = float(np.linalg.norm(v))
+        if norm == 0.0:
+            continue
+        for _ in range(2):
+            v -= basis @ (basis.T @ v)
+        rest = float(np.linalg.norm(v))
+        if rest <= eps * norm or rest == 0.0:
+            continue
+        basis = np.column_stack([basis, v / rest])
+        keep.append(j)
+    return np.array(keep, dtype=int)
+
 
 def filtered_least_squares(V: NDArray, r: NDArray, eps: float) -> tuple[NDArray, NDArray]:
-    """Solve ``min |V c + r|`` dropping nearly dependent columns; returns (c, kept columns)."""
-    # at most as many columns as rows (the newest come first): more cannot be independent
-    keep = np.arange(min(V.shape[1], V.shape[0]))
-    while keep.size:
-        Q, R = np.linalg.qr(V[:, keep])
-        diag = np.abs(np.diag(R))
-        bad = np.flatnonzero(diag < eps * np.linalg.norm(R, 2))
-        if bad.size == 0:
-            c = np.linalg.solve(R, -(Q.T @ r))
-            return c, keep
-        keep = np.delete(keep, bad[0])
-    return np.zeros(0), keep
+    """Solve ``min |V c + r|`` over the columns the QR2 filter keeps; returns (c, kept)."""
+    keep = qr2_columns(V, eps)
+    if keep.size == 0:
+        return np.zeros(0), keep
+    Q, R = np.linalg.qr(V[:, keep])
+    return np.linalg.solve(R, -(Q.T @ r)), keep
 
 
 class IQNILSAcceleration:
     """Quasi-Newton on the contact forces, built from this (and past) steps' iterates."""
 
     needs_linearisation = False
+    failure_hint = FAILURE_HINT
 
-    def __init__(self, omega: float = 0.5, reuse: int = 0, filter_eps: float = 1e-10) -> None:
+    def __init__(
+        self,
+        omega: float = DEFAULT_RELAXATION,
+        reuse: int = 0,
+        filter_eps: float = DEFAULT_FILTER,
+    ) -> None:
         if not 0.0 < omega <= 1.0:
-            raise ValueError(f"coupling.relaxation = {omega}: must be in (0, 1]")
+            raise ValueError(f"coupling.iqn_relaxation = {omega}: must be in (0, 1]")
         if reuse < 0:
             raise ValueError(f"coupling.iqn_reuse = {reuse}: must be >= 0")
+        if not 0.0 <= filter_eps < 1.0:
+            raise ValueError(f"coupling.iqn_filter = {filter_eps}: must be in [0, 1)")
         self.omega = omega
         self.filter_eps = filter_eps
         self._past: deque[tuple[NDArray, NDArray]] = (
