@@ -618,9 +618,9 @@ class Coupling(_Model):
     """Input prediction of the explicit schemes."""
     iqn_reuse: Annotated[int, Field(ge=0)] = 0
     """Past steps whose IQN-ILS columns are reused."""
-    iqn_filter: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-2
+    iqn_filter: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 1e-4
     """QR2 filter limit of IQN-ILS: a secant column less new than this fraction of its norm is
-    dropped (preCICE's recommended 1e-2; docs/coupling-stability.md, IQN-ILS)."""
+    dropped (docs/coupling-stability.md, IQN-ILS)."""
     iqn_relaxation: Annotated[float, Field(gt=0, le=1)] = 0.1
     """IQN-ILS's under-relaxation of each step's first iteration, before any secant exists
     (preCICE's robust 0.1: it contracts up to a loop gain of 19)."""

@@ -71,11 +71,9 @@ def test_newton_is_exact_in_one_update_for_a_linear_problem() -> None:
 def test_iqn_ils_converges_within_n_plus_two_evaluations() -> None:
     # For a linear map, IQN-ILS reproduces the exact inverse Jacobian on the span of its n
     # secant columns (Degroote et al. 2009): exact after the (n+1)-th update at the latest.
-    # The theorem is for the unfiltered method: a filter drops columns that are only nearly
-    # dependent (test_iqn_ils_contact.py tests the default filter).
     n = 5
     _, _, H, exact = _problem(n)
-    x, evaluations = _iterate(IQNILSAcceleration(omega=0.1, filter_eps=0.0), H, np.zeros(n))
+    x, evaluations = _iterate(IQNILSAcceleration(omega=0.1), H, np.zeros(n))
     assert evaluations <= n + 2
     np.testing.assert_allclose(x, exact, rtol=1e-8)
 

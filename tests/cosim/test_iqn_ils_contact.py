@@ -38,15 +38,18 @@ GUESS = np.array([72877, 53892, 25390, 0, 52252, 60097, 55734, 42941,
                   52497, 52231, 59700, 42931, 63402, 48661, 44181, 58543.0])  # fmt: skip
 
 
+# one car's step compliance on rigid track (two axles, left/right wheels), m/N
+CAR = np.array(
+    [[1.121, 0.01449, 3.6e-4, -3.7e-4],
+     [0.01449, 1.121, -3.7e-4, 3.6e-4],
+     [3.6e-4, -3.7e-4, 1.121, 0.01449],
+     [-3.7e-4, 3.6e-4, 0.01449, 1.121]]
+) * 1e-9  # fmt: skip
+
+
 def _flexibility() -> np.ndarray:
-    """Step flexibility of 4 cars x 4 wheels (two axles, left/right), m/N."""
-    car = np.array(
-        [[1.121, 0.01449, 3.6e-4, -3.7e-4],
-         [0.01449, 1.121, -3.7e-4, 3.6e-4],
-         [3.6e-4, -3.7e-4, 1.121, 0.01449],
-         [-3.7e-4, 3.6e-4, 0.01449, 1.121]]
-    ) * 1e-9  # fmt: skip
-    G = np.kron(np.eye(4), car)
+    """Step flexibility of 4 cars x 4 wheels, the lead bogie on the flexible rail, m/N."""
+    G = np.kron(np.eye(4), CAR)
     # the lead bogie on the flexible rail: its axles' rail flexibility, and between them
     G[[0, 1, 2, 3], [0, 1, 2, 3]] += np.array([1.773, 1.773, 1.045, 1.045]) * 1e-9
     G[0, 2] += 2.9e-12
@@ -116,3 +119,55 @@ def test_the_failure_names_what_to_use() -> None:
     text = str(error)
     assert "\n" not in text
     assert "coupling.acceleration = 'newton'" in text and "integrator.dt" in text
+
+
+# The same reference at t = 1.26 s: three cars' twelve wheels on the flexible rail (rail plus
+# wheel flexibility 4.95e-9 m/N: loop gain 5.5), one bogie on rigid track; the forces the
+# step converges to (the eighth wheel's 23.9 kN is 4.4 kN below where its contact would open)
+# and the predictor's errors.
+ANSWER_GAIN = np.array([66431, 70143, 37405, 57716, 60108, 51212, 43464, 23881,
+                        49085, 68925, 45332, 43884, 60768, 57727, 73737, 50286.0])  # fmt: skip
+GUESS_GAIN = ANSWER_GAIN + np.array([
+    -3810, 17, -10747, -4901, -4239, -6747, -7984, -13586,
+    -4119, 2183, -6800, -10150, 2212, 447, 6225, -5199.0])  # fmt: skip
+
+
+def _flexibility_gain() -> np.ndarray:
+    on_rail = np.array(
+        [[4.95, 0.016, -0.07, 0.0],
+         [0.016, 4.95, 0.0, -0.07],
+         [-0.07, 0.0, 4.95, 0.016],
+         [0.0, -0.07, 0.016, 4.95]]
+    ) * 1e-9  # fmt: skip
+    G = np.kron(np.eye(4), on_rail)
+    G[12:, 12:] = CAR
+    return G
+
+
+def _iterates(accel, G, answer, guess, max_iterations=MAX_ITERATIONS):
+    """(iterations to convergence or None, whether a contact opened on the way)."""
+    d_free = answer / K + G @ answer
+    x, opened = guess.copy(), False
+    for iteration in range(1, max_iterations + 1):
+        h = np.maximum(K * (d_free - G @ x), 0.0)
+        opened |= bool(np.any(h == 0.0))
+        if np.all(np.abs(h - x) <= ABS_TOL + REL_TOL * np.abs(h)):
+            np.testing.assert_allclose(x, answer, rtol=0, atol=10 * ABS_TOL)
+            return iteration, opened
+        x = np.maximum(accel.update(x, h), 0.0)
+    return None, opened
+
+
+def test_the_first_iteration_contracts_at_the_slab_tracks_loop_gain() -> None:
+    G = _flexibility_gain()
+    gain = float(np.max(np.abs(np.linalg.eigvals(K * G))))
+    assert gain == pytest.approx(5.5, abs=0.1)  # measured 5.60 in the 16-car run
+    # the relaxed first step multiplies the error along the stiffest mode by 1 - w (1 + gain):
+    # -2.3 at w = 0.5, where a wheel lifts off the rail in iteration 2 and the secants then
+    # mix two branches of the contact law (the 16-car runs at w = 0.5 stop at such steps:
+    # slab t = 4.178 s, ballasted 1.466 s), +0.35 at the default 0.1: no contact opens
+    assert abs(1 - 0.5 * (1 + gain)) > 1 > abs(1 - IQNILSAcceleration().omega * (1 + gain))
+    iterations, opened = _iterates(IQNILSAcceleration(), G, ANSWER_GAIN, GUESS_GAIN)
+    assert iterations is not None and not opened
+    _, opened = _iterates(IQNILSAcceleration(omega=0.5), G, ANSWER_GAIN, GUESS_GAIN)
+    assert opened

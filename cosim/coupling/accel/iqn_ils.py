@@ -9,8 +9,10 @@ Filter. The least-squares problem keeps only columns that bring new directions: 
 filter of Haelterman et al. (2016), Computers & Structures 171: 9-17, as preCICE implements
 it (``src/acceleration/impl/QRFactorization.cpp``): columns are orthogonalised newest first
 and one is dropped when the part of it orthogonal to the kept ones is below ``filter_eps``
-times its own norm. preCICE's documentation (configuration-acceleration) recommends QR2 with
-a limit of 1e-2 to 1e-3; the default here is 1e-2. The earlier filter (QR1 against the whole
+times its own norm. preCICE's documentation (configuration-acceleration) recommends QR2,
+starting from a limit of 1e-2 or 1e-3, and finds the filter insensitive to it; the default
+here, 1e-4, converged every run of benchmarks/study_iqn_ils.py with 0-11 % fewer iterations
+than 1e-3 and 1e-2 (docs/coupling-stability.md, IQN-ILS). The earlier filter (QR1 against the whole
 ``R``, 1e-10) kept columns up to a condition number of about 1e10: near convergence the
 least-squares solution then fits the evaluations' round-off (1e-10 N on 6e4 N forces) with
 large, nearly cancelling combinations of the first iterations' columns (1e4-1e5 N, some of
@@ -19,8 +21,9 @@ above the force tolerance: the step stalled (issue 13, docs/coupling-stability.m
 
 First iteration. Before any secant exists the update is an under-relaxed fixed-point step
 ``x + omega r``. With a stiff contact on a flexible rail the loop gain ``rho(dh/dF)`` reaches
-5-6 (slab track, dt = 2 ms), where ``omega = 0.5`` multiplies the error by
-``|1 - omega (1 + gain)|`` = 2-2.6 and the second iterate lifts wheels off the rail; 0.1
+5-6 (slab and ballasted track, dt = 2 ms), where ``omega = 0.5`` multiplies the error by
+``|1 - omega (1 + gain)|`` = 2-2.6 and the second iterate lifts wheels off the rail (the
+secants then mix two branches of the contact law; such steps stopped those runs); 0.1
 (preCICE's "robust choice" of initial relaxation) contracts it for a gain up to 19.
 """
 
@@ -36,13 +39,13 @@ from cosim.coupling.ports import Linearisation
 DEFAULT_RELAXATION = 0.1
 """Under-relaxation of each step's first iteration (preCICE: "0.1 is a robust choice")."""
 
-DEFAULT_FILTER = 1e-2
-"""QR2 filter limit (preCICE: "start with a limit of 1e-3 or 1e-2 and QR2")."""
+DEFAULT_FILTER = 1e-4
+"""QR2 filter limit (preCICE starts from 1e-3 or 1e-2; 1e-4 measured as robust, see above)."""
 
 FAILURE_HINT = (
-    "IQN-ILS builds its Jacobian from secants and cannot follow contacts that open and close "
-    "between iterations at this loop gain: use coupling.acceleration = 'newton' (the exact "
-    "linearisation) or a smaller integrator.dt (docs/coupling-stability.md, IQN-ILS)"
+    "IQN-ILS (secants, no linearisation) did not resolve this step: use coupling.acceleration"
+    " = 'newton' (the exact linearisation) or a smaller integrator.dt"
+    " (docs/coupling-stability.md, IQN-ILS)"
 )
 """What a run stopped by a non-converged IQN-ILS step says to do (one clause)."""
 
