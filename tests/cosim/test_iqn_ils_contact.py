@@ -19,12 +19,15 @@ and the step stalled above the 1e-3 N tolerance for 50 iterations in the 16-car 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from cosim.coupling.accel import IQNILSAcceleration
 from cosim.coupling.accel.iqn_ils import filtered_least_squares, qr2_columns
 
+QUICK = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
 K = 1.1e9  # N/m, linearised Hertz at the static wheel load
 ABS_TOL, REL_TOL = 1e-3, 1e-9  # the scenario's default force tolerance (N, -)
 MAX_ITERATIONS = 50  # the scenario's default
@@ -115,10 +118,11 @@ def test_qr2_keeps_what_is_new_and_drops_what_is_not() -> None:
 def test_the_failure_names_what_to_use() -> None:
     from cosim.coupling.errors import ConvergenceError
 
-    error = ConvergenceError(408, 0.816, 50, 3, 2.6e-3, IQNILSAcceleration.failure_hint)
-    text = str(error)
-    assert "\n" not in text
-    assert "coupling.acceleration = 'newton'" in text and "integrator.dt" in text
+    for accel in (IQNILSAcceleration(), IQNILSAcceleration(reuse=5)):
+        text = str(ConvergenceError(408, 0.816, 50, 3, 2.6e-3, accel.failure_hint))
+        assert "\n" not in text
+        assert "coupling.acceleration = 'newton'" in text and "integrator.dt" in text
+    assert "coupling.iqn_reuse = 5" in text
 
 
 # The same reference at t = 1.26 s: three cars' twelve wheels on the flexible rail (rail plus
@@ -171,3 +175,25 @@ def test_the_first_iteration_contracts_at_the_slab_tracks_loop_gain() -> None:
     assert iterations is not None and not opened
     _, opened = _iterates(IQNILSAcceleration(omega=0.5), G, ANSWER_GAIN, GUESS_GAIN)
     assert opened
+
+
+def test_a_run_stopped_by_iqn_ils_says_what_to_use(tmp_path) -> None:
+    # the quick case with too few iterations for IQN-ILS once a wheel is on the span: the run
+    # stops (never "completed", results kept) and its one-line error names the way out
+    import cosim
+
+    run = cosim.run(
+        QUICK,
+        set={
+            "integrator.end_time": 0.4,
+            "coupling.acceleration": "iqn-ils",
+            "coupling.max_iterations": 3,
+            "output.mcap": False,
+        },
+        out=tmp_path / "run",
+        report=False,
+    )
+    assert run.error is not None and run.status.startswith("failed at step")
+    text = str(run.error)
+    assert "\n" not in text and "did not converge" in text
+    assert "coupling.acceleration = 'newton'" in text and "smaller integrator.dt" in text

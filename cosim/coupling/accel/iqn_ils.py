@@ -90,7 +90,6 @@ class IQNILSAcceleration:
     """Quasi-Newton on the contact forces, built from this (and past) steps' iterates."""
 
     needs_linearisation = False
-    failure_hint = FAILURE_HINT
 
     def __init__(
         self,
@@ -106,12 +105,23 @@ class IQNILSAcceleration:
             raise ValueError(f"coupling.iqn_filter = {filter_eps}: must be in [0, 1)")
         self.omega = omega
         self.filter_eps = filter_eps
+        self.reuse = reuse
         self._past: deque[tuple[NDArray, NDArray]] = (
             deque(maxlen=reuse) if reuse else deque(maxlen=0)
         )
         self._dV: list[NDArray] = []
         self._dW: list[NDArray] = []
         self._last: tuple[NDArray, NDArray] | None = None
+
+    @property
+    def failure_hint(self) -> str:
+        """What a run stopped by a step this acceleration did not resolve should say to do."""
+        if not self.reuse:
+            return FAILURE_HINT
+        return FAILURE_HINT + (
+            f"; coupling.iqn_reuse = {self.reuse} keeps secants of past steps, made at other"
+            " wheel positions and contacts: set it to 0"
+        )
 
     def update(self, x: NDArray, h: NDArray, linearisation: Linearisation | None = None) -> NDArray:
         r = h - x
