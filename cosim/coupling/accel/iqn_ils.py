@@ -10,14 +10,15 @@ filter of Haelterman et al. (2016), Computers & Structures 171: 9-17, as preCICE
 it (``src/acceleration/impl/QRFactorization.cpp``): columns are orthogonalised newest first
 and one is dropped when the part of it orthogonal to the kept ones is below ``filter_eps``
 times its own norm. preCICE's documentation (configuration-acceleration) recommends QR2,
-starting from a limit of 1e-2 or 1e-3, and finds the filter insensitive to it; the default
-here, 1e-4, converged every run of benchmarks/study_iqn_ils.py with 0-11 % fewer iterations
-than 1e-3 and 1e-2 (docs/coupling-stability.md, IQN-ILS). The earlier filter (QR1 against the whole
-``R``, 1e-10) kept columns up to a condition number of about 1e10: near convergence the
-least-squares solution then fits the evaluations' round-off (1e-10 N on 6e4 N forces) with
-large, nearly cancelling combinations of the first iterations' columns (1e4-1e5 N, some of
-them from iterates where a contact had opened), and the update carried 1e-3-1e-2 N of noise,
-above the force tolerance: the step stalled (issue 13, docs/coupling-stability.md).
+starting from a limit of 1e-2 or 1e-3, and finds the filter insensitive to it. The default
+here, 1e-4, converged every run of benchmarks/study_iqn_ils.py with as few iterations as 1e-3
+and 1e-2 (within 0.2 %) or fewer (up to 14 %; docs/coupling-stability.md, IQN-ILS).
+
+The earlier filter (QR1 against the whole ``R``, 1e-10) kept columns up to a condition number
+of about 1e10: near convergence the least-squares solution then fitted the evaluations'
+round-off (1e-10 N on 6e4 N forces) with large, nearly cancelling combinations of the first
+iterations' columns (1e4-1e5 N, some from iterates where a contact had opened), the update
+carried 1e-3-1e-2 N of noise, above the force tolerance, and the step stalled (issue 13).
 
 First iteration. Before any secant exists the update is an under-relaxed fixed-point step
 ``x + omega r``. With a stiff contact on a flexible rail the loop gain ``rho(dh/dF)`` reaches
