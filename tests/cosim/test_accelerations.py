@@ -108,8 +108,12 @@ def test_qr_filter_drops_a_dependent_column() -> None:
 
 @pytest.mark.parametrize("omega", [0.0, 1.5, -0.1])
 def test_relaxation_factor_out_of_range_is_refused(omega: float) -> None:
-    for cls in (ConstantRelaxation, AitkenAcceleration, IQNILSAcceleration):
-        with pytest.raises(ValueError, match=r"coupling\.relaxation"):
+    for cls, field in (
+        (ConstantRelaxation, "relaxation"),
+        (AitkenAcceleration, "relaxation"),
+        (IQNILSAcceleration, "iqn_relaxation"),
+    ):
+        with pytest.raises(ValueError, match=rf"coupling\.{field} ="):
             cls(omega)
 
 
