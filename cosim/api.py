@@ -23,7 +23,7 @@ from typing import Any
 from cosim.errors import CosimError
 from cosim.scenario import Scenario, load_scenario
 
-__all__ = ["Run", "RunError", "load", "run", "validate"]
+__all__ = ["Run", "RunError", "SeedRuns", "load", "run", "run_seeds", "validate"]
 
 
 class RunError(CosimError):
@@ -104,10 +104,23 @@ def run(
         report: write ``report.md`` (default: the scenario's ``output.report``).
 
     Raises:
-        ScenarioError: the scenario or an override is invalid (names the field).
+        ScenarioError: the scenario or an override is invalid (names the field), or it
+            lists several irregularity seeds (:func:`run_seeds` runs them).
         CosimError: the run cannot start (no stable coupling, unusable run folder, ...).
     """
     loaded = load(scenario, set)
+    irr = loaded.track.irregularity
+    if getattr(irr, "seeds", ()):
+        from cosim.errors import ScenarioError
+
+        raise ScenarioError(
+            loaded.name,
+            [(
+                "track.irregularity.seeds",
+                f"lists {len(irr.seeds)} seeds, one run each: use cosim.run_seeds, or "
+                "set={'track.irregularity.seeds': []} to run `seed` alone",
+            )],
+        )  # fmt: skip
     text = ""
     if isinstance(scenario, str | Path) and not set:
         text = Path(scenario).read_text(encoding="utf-8")
@@ -123,3 +136,65 @@ def run(
             loaded, out_path, scenario_text=text, report=report, overwrite=overwrite
         )
     return Run(outcome.run_dir, outcome.results, outcome.report, outcome.summary, outcome.error)
+
+
+@dataclass
+class SeedRuns:
+    """A scenario run once per irregularity seed: the statistics over the seeds (the parent
+    folder's ``summary.json``: per point and measure mean, standard deviation and largest
+    value) and each seed's :class:`Run` (``run_dir/seed-<k>``)."""
+
+    run_dir: Path
+    statistics: dict[str, Any]
+    runs: dict[int, Run]
+
+    @property
+    def status(self) -> str:
+        """``"completed"`` if every seed completed, else which did not and why."""
+        return str(self.statistics.get("status", ""))
+
+
+def run_seeds(
+    scenario: str | Path | Scenario,
+    *,
+    set: Mapping[str, Any] | None = None,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+    report: bool | None = None,
+) -> SeedRuns:
+    """Run a scenario once for each of its ``track.irregularity.seeds`` (as ``cosim run``
+    does) and return the statistics over them with each seed's :class:`Run`.
+
+    A seed that fails is reported in ``statistics["status"]`` and its :class:`Run`; the
+    others still run.
+
+    Raises:
+        ScenarioError: the scenario or an override is invalid, or it lists no seeds.
+    """
+    from cosim.errors import ScenarioError
+    from cosim.runner import make_run_dir, run_scenario, write_scenario_file
+    from cosim.seeds import run_seeds as _run_each
+
+    loaded = load(scenario, set)
+    if not getattr(loaded.track.irregularity, "seeds", ()):
+        raise ScenarioError(
+            loaded.name,
+            [("track.irregularity.seeds", "lists no seeds: cosim.run runs this scenario")],
+        )
+    text = ""
+    if isinstance(scenario, str | Path) and not set:
+        text = Path(scenario).read_text(encoding="utf-8")
+    run_dir = make_run_dir(loaded, None if out is None else Path(out), overwrite)
+    write_scenario_file(run_dir / "scenario.toml", loaded, text)
+
+    def one(seed_scenario: Scenario, folder: Path, index: int):
+        return run_scenario(seed_scenario, folder, report=report)
+
+    statistics, outcomes = _run_each(loaded, run_dir, one)
+    runs = {
+        int(o.run_dir.name.removeprefix("seed-")): Run(
+            o.run_dir, o.results, o.report, o.summary, o.error
+        )
+        for o in outcomes
+    }
+    return SeedRuns(run_dir, statistics, runs)

@@ -232,7 +232,7 @@ def expand(path: str | Path) -> Sweep:
     spec = read_sweep_file(path)
     base_path = spec.base if spec.base.is_absolute() else path.parent / spec.base
     base = read_scenario_data(base_path)
-    problems: list[tuple[str, str]] = []
+    problems: list[tuple[str, str]] = _one_run_per_point(base, spec)
     points: list[Point] = []
     for index, (overrides, given) in enumerate(grid(spec.axis)):
         where = ", ".join(f"{k}={v!r}" for k, v in given.items())
@@ -252,6 +252,27 @@ def expand(path: str | Path) -> Sweep:
         unique = list(dict.fromkeys(problems))
         raise ScenarioError(str(path), unique)
     return Sweep(path, spec, base_path, tuple(points))
+
+
+SEED_AXIS = "track.irregularity.seed"
+
+
+def _one_run_per_point(base: dict[str, Any], spec: SweepFile) -> list[tuple[str, str]]:
+    """A point is one run: a base that lists several irregularity seeds (``cosim run``'s one
+    run per seed, as the reference case does) gives up that list to a seed axis, which is
+    how a sweep varies the seed (in place, so every point runs the seed its axis names);
+    without one it is refused, not silently run for ``seed`` alone."""
+    irregularity = base.get("track", {}).get("irregularity", {})
+    if not isinstance(irregularity, dict) or not irregularity.get("seeds"):
+        return []
+    if any(a.path == SEED_AXIS for a in spec.axis):
+        irregularity["seeds"] = []
+        return []
+    return [(
+        "base",
+        f"the base scenario lists track.irregularity.seeds {list(irregularity['seeds'])}, one "
+        f"run each; a sweep point is one run: vary the seed as an axis (path = '{SEED_AXIS}')",
+    )]  # fmt: skip
 
 
 def grid(axes: tuple[Axis, ...]) -> list[tuple[dict[str, Any], dict[str, Any]]]:

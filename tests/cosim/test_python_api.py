@@ -26,7 +26,8 @@ def test_documented_example_runs(index: int, tmp_path: Path, monkeypatch) -> Non
     (tmp_path / "scenarios").symlink_to(ROOT / "scenarios")
     monkeypatch.chdir(tmp_path)
     exec(compile(_examples()[index], f"{DOC.name} example {index + 1}", "exec"), {})
-    assert any((tmp_path / "logs").glob("quick-*/results.h5"))
+    logs = tmp_path / "logs"
+    assert any(logs.glob("quick-*/results.h5")) or any(logs.glob("quick-*/seed-*/results.h5"))
 
 
 def test_override_equals_an_edited_file(tmp_path: Path) -> None:
@@ -55,3 +56,24 @@ def test_bad_override_names_the_field() -> None:
         cosim.load(ROOT / "scenarios/quick.toml", {"motion.sped": 1.0})
     with pytest.raises(ScenarioError, match=r"motion\.speed: = -3\.0"):
         cosim.load(ROOT / "scenarios/quick.toml", {"motion.speed": -3.0})
+
+
+def test_a_scenario_with_seeds_is_refused_by_run_and_run_by_run_seeds(tmp_path: Path) -> None:
+    irregular = {"kind": "psd", "spectrum": "german-low", "seeds": [1, 2]}
+    with pytest.raises(ScenarioError, match=r"track\.irregularity\.seeds: lists 2 seeds"):
+        cosim.run(ROOT / "scenarios/quick.toml", set={"track.irregularity": irregular},
+                  out=tmp_path / "refused")  # fmt: skip
+    assert not (tmp_path / "refused").exists()
+    both = cosim.run_seeds(ROOT / "scenarios/quick.toml", set={"track.irregularity": irregular},
+                           out=tmp_path / "seeds", report=False)  # fmt: skip
+    assert both.status == "completed" and sorted(both.runs) == [1, 2]
+    # Independent path: seed 2 alone through cosim.run is the same run, bit for bit.
+    seed_2 = {**irregular, "seeds": [], "seed": 2}
+    alone = cosim.run(ROOT / "scenarios/quick.toml", out=tmp_path / "alone", report=False,
+                      set={"track.irregularity": seed_2})  # fmt: skip
+    with h5py.File(both.runs[2].results) as a, h5py.File(alone.results) as b:
+        np.testing.assert_array_equal(a["contact/force"][()], b["contact/force"][()])
+    values = [both.runs[k].summary["points"]["midspan"]["max_abs_gal"] for k in (1, 2)]
+    assert both.statistics["statistics"]["midspan"]["max_abs_gal"]["max"] == max(values)
+    with pytest.raises(ScenarioError, match=r"track\.irregularity\.seeds: lists no seeds"):
+        cosim.run_seeds(ROOT / "scenarios/quick.toml")

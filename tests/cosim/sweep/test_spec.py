@@ -131,3 +131,16 @@ def test_key_is_the_content_of_the_point(folder: Path) -> None:
     assert [p.key for p in expand(_sweep(folder, body)).points] == [p.key for p in a.points]
     (folder / "axles.csv").write_text("position,load\n0,1e5\n3,2e5\n")
     assert expand(_sweep(folder, body)).points[0].key != a.points[0].key
+
+
+def test_a_base_with_seeds_gives_them_to_the_seed_axis_or_is_refused(folder: Path) -> None:
+    # The base scenario lists seeds (cosim run's one run per seed, as the reference case does).
+    text = BEAM + "[track.irregularity]\nkind = 'psd'\nspectrum = 'german-low'\nseeds = [1, 2]\n"
+    (folder / "base.toml").write_text(text)
+    sweep = expand(_sweep(folder, '[[axis]]\npath = "track.irregularity.seed"\nvalues = [3, 4]\n'))
+    assert [(p.scenario.track.irregularity.seed, p.scenario.track.irregularity.seeds)
+            for p in sweep.points] == [(3, ()), (4, ())]  # fmt: skip
+    with pytest.raises(ScenarioError) as exc:
+        expand(_sweep(folder, '[[axis]]\npath = "motion.speed"\nvalues = [40.0, 50.0]\n'))
+    field, message = exc.value.problems[0]
+    assert field == "base" and "vary the seed as an axis" in message
