@@ -26,6 +26,7 @@ i.e. when the caller dies, and the node when the caller's feed closes.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import multiprocessing
 import os
@@ -230,6 +231,20 @@ class RecorderProcess:
                        + (f": {why}" if why else ""))
                 raise LaunchError(msg)
 
+    def finish(self, expected: Mapping[str, int]) -> None:
+        """Stop once the messages published per topic (``expected``) are written: a line
+        ``EXPECT {json}`` on the recorder's stdin (it stops at once when it has them, instead
+        of draining until 0.2 s pass without a message); SIGTERM if the line cannot be sent."""
+        line = "EXPECT " + json.dumps({str(t): int(n) for t, n in expected.items()}) + "\n"
+        try:
+            if self.proc.poll() is None and self.proc.stdin is not None:
+                self.proc.stdin.write(line.encode())
+                self.proc.stdin.flush()
+                return
+        except (OSError, ValueError):  # it exited, or its stdin is closed already
+            pass
+        self.request_stop()
+
     def request_stop(self) -> None:
         """SIGTERM without waiting (the recorder then drains and closes the file)."""
         if self.proc.poll() is None and not self._stop_sent:
@@ -393,6 +408,12 @@ class RosLaunch:
 
     Args: see :func:`run_with_ros`; ``discovery`` is a key of :data:`DISCOVERY_RANGES` and
     ``isolated`` says the domain is private to this run (static peers are dropped).
+    ``topic_types`` (with ``topics`` None): every topic the node will publish and its type,
+    known in advance (``cosim run`` knows its points and cars); the recorder then subscribes
+    to them as it starts, reliable, instead of waiting until it discovers the node's
+    publishers and the node in turn discovers its subscriptions (that second round took up
+    to 2.5 s of a run, which waited with a full feed). Only for reliable publishers: a
+    reliable subscription does not match a best-effort one.
     """
 
     def __init__(
@@ -406,6 +427,7 @@ class RosLaunch:
         discovery: str = "localhost",
         ready_timeout_s: float = 30.0,
         recorder_log: str | Path | None = None,
+        topic_types: Mapping[str, str] | None = None,
     ) -> None:
         self.mcap_path = Path(mcap_path)
         if self.mcap_path.exists():
@@ -420,6 +442,7 @@ class RosLaunch:
         self.config = replace(base, wait_topics=list(topics) if topics is not None else None,
                               wait_subscribers=max(1, base.wait_subscribers))
         self._topics = topics
+        self._topic_types = dict(topic_types) if topic_types and topics is None else None
         self._factory = source_factory
         self._ready_timeout_s = ready_timeout_s
         self._recorder_log = Path(recorder_log) if recorder_log else None
@@ -432,6 +455,9 @@ class RosLaunch:
         )
         self.recorder: RecorderProcess | None = None
         self.report: ChildReport | None = None
+        self._reported = threading.Event()
+        self._stopping = threading.Event()
+        self._watcher: threading.Thread | None = None
 
     def start(self, *, wait_ready: bool = True) -> None:
         """Start both processes; ``wait_ready=False`` returns before the recorder is up (the
@@ -445,8 +471,9 @@ class RosLaunch:
         try:
             self.recorder = RecorderProcess(
                 self.mcap_path,
-                topics=list(self._topics) if self._topics is not None else (),
-                regex=None if self._topics is not None else SIMULATION_TOPICS_REGEX,
+                topics=self._recorded_topics(),
+                regex=None if self._topics is not None or self._topic_types else
+                SIMULATION_TOPICS_REGEX,
                 env=self.env,
                 ready_timeout_s=self._ready_timeout_s,
                 log_path=self._recorder_log,
@@ -455,19 +482,41 @@ class RosLaunch:
         except BaseException:
             self._stop_child(0.0)
             raise
+        self._watcher = threading.Thread(target=self._watch, name="node-report", daemon=True)
+        self._watcher.start()
+
+    def _recorded_topics(self) -> list[str]:
+        if self._topics is not None:
+            return list(self._topics)
+        if self._topic_types:
+            return [f"{topic}:{msgtype}" for topic, msgtype in self._topic_types.items()]
+        return []
+
+    def _watch(self) -> None:
+        """Thread: take the node's report the moment it is sent and hand the recorder its
+        final counts then, so the recorder closes the file while the caller is still busy
+        (``cosim run`` makes its report meanwhile) instead of after :meth:`wait`."""
+        while not self._stopping.is_set():
+            try:
+                report = self._reports.get(timeout=0.1)
+            except queue_module.Empty:
+                continue
+            except (EOFError, OSError, ValueError):  # the queue is gone (stop() closed it)
+                return
+            self.report = report
+            if self.recorder is not None:
+                # everything is acknowledged: the recorder takes what it still has to and
+                # closes while the child tears its node down
+                self.recorder.finish(report.summary.published)
+            self._reported.set()
+            return
 
     def poll(self, timeout_s: float = 0.2) -> ChildReport | None:
         """The node's report once it has one (None: still running, or it died without one)."""
-        if self.report is None:
-            try:
-                self.report = self._reports.get(timeout=timeout_s)
-            except queue_module.Empty:
-                return None
-            if self.recorder is not None:
-                # everything is acknowledged: the recorder drains and closes while the child
-                # tears its node down
-                self.recorder.request_stop()
-        return self.report
+        if self._watcher is None:
+            return None  # not started
+        self._reported.wait(timeout_s)
+        return self.report if self._reported.is_set() else None
 
     def wait(self, should_stop: Callable[[], bool] = lambda: False) -> None:
         """Until the node has reported or exited, or ``should_stop()``."""
@@ -485,6 +534,7 @@ class RosLaunch:
             self.child.join()
         if self.report is None:
             self.poll(0.5)
+        self._stopping.set()
 
     def stop(self, grace_s: float = 0.0) -> RosRunResult:
         """Stop the node (after ``grace_s``) and the recorder; say what happened."""

@@ -22,6 +22,7 @@ process died); a failure is printed as one ``ERROR <message>`` line on stdout (e
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
 import re
@@ -29,7 +30,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -205,17 +206,31 @@ class Recorder:
         while not should_stop():
             self.executor.spin_once(timeout_sec=period_s)
 
-    def drain(self, *, quiet_s: float = 0.2, max_s: float = 60.0) -> None:
+    def missing(self, expected: Mapping[str, int]) -> int:
+        """Messages of ``expected`` (per topic) that this recorder wants and has not written."""
+        channels = self.writer.channels
+        return sum(max(0, n - (channels[t].count if t in channels else 0))
+                   for t, n in expected.items() if self._wants(t))
+
+    def drain(self, *, quiet_s: float = 0.2, max_s: float = 60.0,
+              expected: Mapping[str, int] | None = None) -> None:
         """Take what is already delivered (the reader may lag the writer by seconds at high
-        rates; acknowledged samples wait in its history): spin until nothing arrives for
-        ``quiet_s``, at most ``max_s``."""
+        rates; acknowledged samples wait in its history): spin until every message of
+        ``expected`` (per topic, when known) is written, else until nothing arrives for
+        ``quiet_s``; at most ``max_s``."""
         deadline = time.monotonic() + max_s
         last_count, quiet_since = self.received, time.monotonic()
         while time.monotonic() < deadline:
+            if expected is not None and not self.missing(expected):
+                logger.info("every published message is written (%d)", sum(expected.values()))
+                return
             self.executor.spin_once(timeout_sec=0.02)
             if self.received != last_count:
                 last_count, quiet_since = self.received, time.monotonic()
             elif time.monotonic() - quiet_since >= quiet_s:
+                if expected is not None:  # best-effort streams may lose messages
+                    logger.warning("%d published messages never arrived",
+                                   self.missing(expected))
                 return
 
     def destroy(self) -> None:
@@ -233,8 +248,12 @@ def record(
     on_ready: Callable[[], None] | None = None,
     domain_id: int | None = None,
     bag_metadata: bool = False,
+    expected: Callable[[], Mapping[str, int] | None] = lambda: None,
 ) -> RecordSummary:
     """Record into a new MCAP file until ``should_stop()``; always leaves a closed, complete file.
+
+    ``expected()``, asked once the stop comes: the messages per topic published in all (None:
+    unknown); the drain then ends as soon as they are written, not after a quiet period.
 
     Raises:
         RecordingError: ``path`` exists or cannot be created.
@@ -253,7 +272,7 @@ def record(
                     on_ready()
                 recorder.spin_until(lambda: should_stop() or writer.failed is not None)
                 if writer.failed is None:
-                    recorder.drain()
+                    recorder.drain(expected=expected())
             finally:
                 recorder.destroy()
         finally:
@@ -266,10 +285,15 @@ def record(
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM handlers; callable as a ``should_stop``."""
+    """Set by SIGINT/SIGTERM handlers; callable as a ``should_stop``.
+
+    ``expected``: messages per topic the publisher sent in all (from an ``EXPECT {json}``
+    line on stdin, see :meth:`watch_stdin`), or None when unknown.
+    """
 
     def __init__(self) -> None:
         self.stopped = False
+        self.expected: dict[str, int] | None = None
 
     def set(self, *_: object) -> None:
         self.stopped = True
@@ -283,17 +307,34 @@ class StopFlag:
         signal.signal(signal.SIGTERM, self.set)
 
     def watch_stdin(self) -> None:
-        """Also set the flag when stdin reaches end of file (a thread reads it)."""
+        """Also set the flag when stdin reaches end of file (a thread reads it), or when a
+        line ``EXPECT {"topic": count, ...}`` arrives (the launcher's: everything is published
+        and acknowledged; :attr:`expected` is set first, so the drain can end at those counts)."""
 
         def wait_eof() -> None:
+            pending = b""
             try:  # raw reads: a buffered reader's lock would block interpreter shutdown
-                while os.read(0, 4096):
-                    pass
+                while chunk := os.read(0, 4096):
+                    pending += chunk
+                    *lines, pending = pending.split(b"\n")
+                    for line in lines:
+                        self._command(line)
             except OSError:
                 pass
             self.set()
 
+
         threading.Thread(target=wait_eof, name="stdin-eof", daemon=True).start()
+
+    def _command(self, line: bytes) -> None:
+        if not line.startswith(b"EXPECT "):
+            return
+        try:
+            counts = json.loads(line[7:])
+            self.expected = {str(t): int(n) for t, n in counts.items()}
+        except (ValueError, AttributeError, TypeError) as exc:
+            logger.warning("ignoring a malformed EXPECT line (%s): the drain waits instead", exc)
+        self.set()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -330,6 +371,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             should_stop=stop,
             on_ready=ready,
             bag_metadata=args.bag,
+            expected=lambda: stop.expected,
         )
     except (RosNodesError, OSError) as exc:
         logger.error("%s", exc)
