@@ -100,6 +100,18 @@ class FeedObserver:
             raise KeyboardInterrupt(latch.signalled)
         latch.armed = True
 
+    def loop_finished(self, status: str) -> None:
+        """The loop is over (the runner calls this before the report): a completed run's last
+        steps and the end marker go to the node now, so publishing the rest, the
+        acknowledgements and the recorder's close overlap the report instead of following it.
+        Any other end is left to :func:`run_with_recording`, which knows how it ended."""
+        if status != "completed" or self.lost_at is not None:
+            return
+        latch = self._latch
+        armed, latch.armed = latch.armed, False  # a signal now is taken after the report
+        self._writer.finish("completed")
+        latch.armed = armed and not latch.received
+
     def record_block(self, block) -> None:
         """:meth:`record` for each row of a block of steps (the compiled driver's)."""
         from ros_nodes.feed import FeedClosed
@@ -184,7 +196,8 @@ def run_with_recording(
                               real_time_factor=ros.real_time_factor, qos=ros.qos,
                               sensor_subscribers=ros.sensor_subscribers)
     launch = RosLaunch(source, mcap, config=config, domain=choice.domain,
-                       discovery=ros.discovery, recorder_log=run_dir / "recorder.log")
+                       discovery=ros.discovery, recorder_log=run_dir / "recorder.log",
+                       topic_types=_topic_types(names, cars) if ros.qos == "reliable" else None)
     writer = FeedWriter(send, len(names), len(cars))
     outcome = None
     with SignalLatch() as latch:
@@ -197,8 +210,10 @@ def run_with_recording(
                 status = "interrupted"
             else:
                 latch.armed = True
+                # the report's own process imports while the run steps, as without ROS
                 outcome = run_scenario(scenario, run_dir=run_dir, scenario_text=scenario_text,
-                                       progress=progress, extra_observers=[observer])
+                                       progress=progress, extra_observers=[observer],
+                                       overlap_report=True)
                 status = "completed" if outcome.error is None else f"failed: {outcome.error}"
         except KeyboardInterrupt:
             status = "interrupted"
@@ -221,6 +236,17 @@ def run_with_recording(
         result.problems.insert(0, f"publishing stopped at t = {observer.lost_at:.6g} s")
     log.info("recorded %s: %s", mcap, result.simulation.published)
     return outcome, result
+
+
+def _topic_types(names: list[str], cars: list[int]) -> dict[str, str]:
+    """Every topic the node publishes for these points and cars, and its type."""
+    from ros_nodes.messages import car_topic, point_topic
+    from ros_nodes.sim_node import CLOCK_TOPIC, DIAGNOSTICS_TOPIC
+
+    imu = "sensor_msgs/msg/Imu"
+    return {CLOCK_TOPIC: "rosgraph_msgs/msg/Clock", **{point_topic(n): imu for n in names},
+            **{car_topic(k): imu for k in cars},
+            DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray"}
 
 
 class _FeedFactory:

@@ -461,6 +461,10 @@ def _execute(
     finally:
         recorder.metadata["wall_time_s"] = _time.perf_counter() - started
         recorder.close(status)
+        for observer in extra_observers:  # e.g. the ROS feed ends while the report is made
+            loop_finished = getattr(observer, "loop_finished", None)
+            if loop_finished is not None:
+                loop_finished(status)
         if shm is not None:
             try:
                 shm.finish(run_dir, recorder.path)
