@@ -11,6 +11,16 @@ rosbag2 metadata: at close the writer adds the metadata record ``rosbag2`` with 
 and, with ``bag_metadata=True``, writes ``metadata.yaml`` beside the file, so that the folder
 is a rosbag2 bag (``ros2 bag info DIR``, ``rosbags.rosbag2.Reader(DIR)``).
 
+Write path: :meth:`Ros2McapWriter.write` only appends the message to lists; the messages go
+into the chunk in blocks (when a chunk's worth is waiting, at every flush and at close): their
+Message record heads built in one numpy array, joined with the payloads in arrival order, and
+the chunk's message index kept as arrays (as ``ros_nodes.mcap_bulk`` does for same-layout
+blocks). mcap's per-message ``add_message`` (about 40-50 us a message in Python: a record
+object, eight ``struct.pack`` calls, an index tuple, and two more packs per index entry at the
+chunk's end) was the recorder's largest cost. The file is byte-for-byte what mcap's writer
+writes for the same messages in the same order (``tests/ros_nodes/test_recorder.py``); chunk
+compression, chunk indexes, statistics and the summary stay mcap's own.
+
 Fault tolerance: the chunk in progress is written out at least every ``flush_interval_s`` of
 log time, so a recorder that is killed loses at most that much and leaves a file whose complete
 chunks a streaming reader recovers (``ros_nodes.reader``, ``cosim mcap-recover``). A write that
@@ -28,6 +38,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
 
+import numpy as np
 import yaml
 from mcap.writer import CompressionType, Writer
 
@@ -35,6 +46,115 @@ from ros_nodes.errors import RecordingError
 from ros_nodes.msgdefs import leading_stamp, normalize_type, schema_text
 
 logger = logging.getLogger(__name__)
+
+
+_LE_STAMP = struct.Struct("<iI")
+_BE_STAMP = struct.Struct(">iI")
+
+#: Head of an MCAP Message record: opcode, record length, channel id, sequence, log time,
+#: publish time (31 bytes, little endian, packed); the payload follows.
+_MESSAGE_HEAD = np.dtype({
+    "names": ["op", "length", "channel", "sequence", "log_time", "publish_time"],
+    "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"],
+    "offsets": [0, 1, 9, 11, 15, 23],
+    "itemsize": 31,
+})
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_INDEX_OPCODE = 0x07
+
+
+class _ArrayIndex:
+    """One channel's message index in the chunk in progress: (log time, offset) arrays,
+    written in one piece (in place of mcap's MessageIndex, which packs every entry)."""
+
+    def __init__(self, channel_id: int) -> None:
+        self.channel_id = channel_id
+        self.parts: list[np.ndarray] = []
+
+    def write(self, stream: Any) -> None:
+        pairs = np.concatenate(self.parts) if self.parts else np.zeros((0, 2), np.uint64)
+        stream.start_record(_MESSAGE_INDEX_OPCODE)
+        stream.write2(self.channel_id)
+        stream.write4(pairs.shape[0] * 16)
+        stream.write(pairs.astype("<u8").tobytes())
+        stream.finish_record()
+
+
+class _BlockAppender:
+    """Appends blocks of messages to an mcap ``Writer``'s chunk in progress.
+
+    Uses the Writer's chunk builder, statistics and chunk-size check, name-mangled private
+    members of mcap 1.x (``_Writer__chunk_builder``, ``_Writer__statistics``,
+    ``_Writer__maybe_finalize_chunk``); :meth:`attach` returns None when one is missing, and the
+    writer then goes message by message through ``add_message``.
+    """
+
+    def __init__(self, chunk: Any, stats: Any, finalize: Any) -> None:
+        self.chunk = chunk
+        self.stats = stats
+        self.finalize_if_full = finalize
+        """Write the chunk out once it holds more than the chunk size (mcap's own rule)."""
+
+    @classmethod
+    def attach(cls, writer: Writer) -> _BlockAppender | None:
+        chunk = getattr(writer, "_Writer__chunk_builder", None)
+        stats = getattr(writer, "_Writer__statistics", None)
+        finalize = getattr(writer, "_Writer__maybe_finalize_chunk", None)
+        if chunk is None or stats is None or finalize is None or not all(
+            hasattr(chunk, a) for a in ("record_writer", "message_indices", "num_messages")
+        ):
+            return None
+        return cls(chunk, stats, finalize)
+
+    @property
+    def chunk_bytes(self) -> int:
+        return int(self.chunk.count)
+
+    def append(self, channels: list[int], sequences: list[int], log_times: list[int],
+               publish_times: list[int], payloads: list[bytes]) -> None:
+        """Message records for these messages (in this order) into the chunk."""
+        n = len(payloads)
+        if n == 0:
+            return
+        sizes = np.fromiter(map(len, payloads), dtype=np.uint64, count=n)
+        head = np.empty(n, _MESSAGE_HEAD)
+        head["op"] = _MESSAGE_OPCODE
+        head["length"] = sizes + np.uint64(_MESSAGE_HEAD.itemsize - 9)
+        cids = np.array(channels, dtype=np.uint16)
+        head["channel"] = cids
+        head["sequence"] = sequences
+        logs = np.array(log_times, dtype=np.uint64)
+        head["log_time"] = logs
+        head["publish_time"] = publish_times
+        heads = head.tobytes()
+        w = _MESSAGE_HEAD.itemsize
+        parts: list[bytes] = [b""] * (2 * n)
+        parts[0::2] = [heads[i : i + w] for i in range(0, n * w, w)]
+        parts[1::2] = payloads
+        chunk, stats = self.chunk, self.stats
+        record_sizes = sizes + np.uint64(w)
+        offsets = np.uint64(chunk.count) + np.cumsum(record_sizes) - record_sizes
+        for cid in dict.fromkeys(channels):  # first-seen order, as mcap's own index dict
+            sel = cids == cid
+            index = chunk.message_indices.get(cid)
+            if not isinstance(index, _ArrayIndex):
+                index = chunk.message_indices[cid] = _ArrayIndex(cid)
+            index.parts.append(np.stack([logs[sel], offsets[sel]], axis=1))
+            stats.channel_message_counts[cid] += int(np.count_nonzero(sel))
+        first, last = int(logs.min()), int(logs.max())
+        if chunk.num_messages == 0:
+            chunk.message_start_time, chunk.message_end_time = first, last
+        else:
+            chunk.message_start_time = min(chunk.message_start_time, first)
+            chunk.message_end_time = max(chunk.message_end_time, last)
+        chunk.num_messages += n
+        chunk.record_writer.write(b"".join(parts))
+        if stats.message_count == 0:
+            stats.message_start_time = first
+        else:
+            stats.message_start_time = min(stats.message_start_time, first)
+        stats.message_end_time = max(stats.message_end_time, last)
+        stats.message_count += n
 
 
 def header_stamp_ns(data: bytes) -> int | None:
@@ -114,6 +234,18 @@ class Ros2McapWriter:
         self._bag_metadata = bag_metadata
         self._first_ns: int | None = None
         self._last_ns = 0
+        self._chunk_size = int(chunk_size)
+        self._blocks = _BlockAppender.attach(self._writer)
+        if self._blocks is None:
+            logger.warning("mcap %s: no chunk builder to append blocks to; writing message by "
+                           "message (slower)", version("mcap"))
+        # messages accepted but not yet in the chunk (see the module docstring)
+        self._channel_ids: list[int] = []
+        self._sequences: list[int] = []
+        self._log_times: list[int] = []
+        self._publish_times: list[int] = []
+        self._payloads: list[bytes] = []
+        self._pending_bytes = 0
 
     @property
     def channels(self) -> dict[str, ChannelInfo]:
@@ -144,20 +276,30 @@ class Ros2McapWriter:
         """
         if self.failed is not None:
             return
-        publish = header_stamp_ns(data) if channel.stamped else None
+        publish = log_time_ns
+        if channel.stamped and len(data) >= 12:  # header_stamp_ns, inlined
+            sec, nsec = (_LE_STAMP if data[1] & 1 else _BE_STAMP).unpack_from(data, 4)
+            publish = sec * 1_000_000_000 + nsec
         try:
-            self._writer.add_message(
-                channel.channel_id,
-                log_time=log_time_ns,
-                data=data,
-                publish_time=log_time_ns if publish is None else publish,
-                sequence=channel.count,
-            )
+            if self._blocks is None:
+                self._writer.add_message(channel.channel_id, log_time=log_time_ns, data=data,
+                                         publish_time=publish, sequence=channel.count)
+            else:
+                self._channel_ids.append(channel.channel_id)
+                self._sequences.append(channel.count)
+                self._log_times.append(log_time_ns)
+                self._publish_times.append(publish)
+                self._payloads.append(data)
+                self._pending_bytes += 31 + len(data)
+                if self._pending_bytes + self._blocks.chunk_bytes > self._chunk_size:
+                    self._append_pending()
+                    self._blocks.finalize_if_full()
             if log_time_ns > self._last_ns:
                 self._last_ns = log_time_ns
             if self._flushed_at is None:
                 self._flushed_at = self._first_ns = log_time_ns
             elif log_time_ns - self._flushed_at >= self._flush_ns:
+                self._append_pending()
                 self._writer.flush()
                 self._flushed_at = log_time_ns
         except OSError as exc:
@@ -165,6 +307,16 @@ class Ros2McapWriter:
             return
         channel.count += 1
         self.message_count += 1
+
+    def _append_pending(self) -> None:
+        """The messages accepted so far into the chunk in progress, as one block."""
+        if not self._payloads or self._blocks is None:
+            return
+        self._blocks.append(self._channel_ids, self._sequences, self._log_times,
+                            self._publish_times, self._payloads)
+        self._channel_ids, self._sequences, self._log_times = [], [], []
+        self._publish_times, self._payloads = [], []
+        self._pending_bytes = 0
 
     def _fail(self, exc: OSError) -> None:
         self.failed = (f"{self.path}: write failed after {self.message_count} messages: "
@@ -178,6 +330,7 @@ class Ros2McapWriter:
         info = self.bag_info()
         try:
             if self.failed is None:
+                self._append_pending()
                 self._writer.add_metadata(
                     "rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)}
                 )

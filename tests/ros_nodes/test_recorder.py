@@ -174,3 +174,94 @@ def test_existing_file_is_never_overwritten(tmp_path: Path) -> None:
     with pytest.raises(RecordingError, match=r"exists\.mcap: file exists, refusing to overwrite"):
         Ros2McapWriter(path)
     assert path.read_bytes() == b"keep me"
+
+
+def _mixed_messages(n: int, seed: int) -> list[tuple[str, bytes, int]]:
+    """(topic, CDR, log time) of n steps of /clock, an Imu and a /diagnostics message
+    (different sizes, stamped and unstamped types, varying payload lengths)."""
+    import random
+
+    from ros_nodes import messages
+    from ros_nodes.source import StepDiagnostics
+
+    rng = random.Random(seed)
+    imu_enc, clk_enc = messages.ImuEncoder("test_point_imu", 1e-6), messages.ClockEncoder()
+    diag_enc = messages.DiagnosticsEncoder()
+    t0 = 1_766_000_000_000_000_000
+    out = []
+    for i in range(n):
+        t_ns = (i + 1) * 1_000_000
+        diag = StepDiagnostics(rng.randint(1, 120), rng.random() * 10.0 ** -rng.randint(3, 12),
+                               rng.randint(0, 2))  # fmt: skip
+        out += [(CLOCK_TOPIC, clk_enc.encode(t_ns), t0 + 7 * i),
+                (IMU_TOPIC, imu_enc.encode(t_ns, (0.0, 0.0, rng.gauss(9.8, 1.0))), t0 + 7 * i + 2),
+                ("/diagnostics", diag_enc.encode(t_ns, diag), t0 + 7 * i + 5)]  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize(("steps", "chunk_size", "flush_s"),
+                         [(2000, 1 << 20, 100.0), (3000, 50_000, 100.0), (3000, 1 << 20, 5e-6),
+                          (3, 10, 100.0)])  # fmt: skip
+def test_block_writes_give_the_file_mcaps_own_writer_gives(
+    tmp_path: Path, steps: int, chunk_size: int, flush_s: float
+) -> None:
+    # Independent computation: the same messages through mcap's own Writer.add_message (the
+    # writer's path when mcap has no chunk builder to append to) give the same bytes, chunk
+    # boundaries (size and flush interval: 5e-6 s = every 5000 ns of log time), message
+    # indexes, statistics and summary included.
+    from ros_nodes.mcap_writer import Ros2McapWriter
+
+    # one set of payloads for both (the templates' CDR padding is rmw's, not always the same)
+    sent = _mixed_messages(steps, seed=steps)
+    types = {IMU_TOPIC: "sensor_msgs/msg/Imu", CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
+             "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray"}
+    files = []
+    for mode in ("blocks", "add_message"):
+        (tmp_path / mode).mkdir()
+        path = tmp_path / mode / "run.mcap"
+        writer = Ros2McapWriter(path, chunk_size=chunk_size, flush_interval_s=flush_s)
+        if mode == "add_message":
+            writer._blocks = None
+        else:
+            assert writer._blocks is not None  # mcap 1.x: the block path is the one in use
+        channels = {t: writer.add_channel(t, m) for t, m in types.items()}
+        for topic, data, log_ns in sent:
+            writer.write(channels[topic], data, log_ns)
+        writer.close()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+
+
+def test_recorder_stops_once_the_expected_counts_are_written(tmp_path: Path,
+                                                             ros_domain: int) -> None:
+    # The launcher's EXPECT line: the recorder stops as soon as it has everything published
+    # (here: at once), writes all of it, and says so in its log; a topic it does not record
+    # is not waited for.
+    pub = _Publisher()
+    path = tmp_path / "expect.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ros_nodes.recorder", f"{IMU_TOPIC}:sensor_msgs/msg/Imu",
+         f"{CLOCK_TOPIC}:rosgraph_msgs/msg/Clock", "-o", str(path), "--ready", "--stop-on-eof"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None and proc.stdin is not None
+        assert proc.stdout.readline().strip() == b"READY"
+        pub.wait_matched()
+        sent = [pub.publish(i) for i in range(500)]
+        pub.wait_acked()
+        proc.stdin.write(f'EXPECT {{"{IMU_TOPIC}": 500, "{CLOCK_TOPIC}": 500, '
+                         f'"/not/recorded": 7}}\n'.encode())  # fmt: skip
+        proc.stdin.flush()
+        _, err = proc.communicate(timeout=30)
+    finally:
+        pub.close()
+    assert proc.returncode == 0, err.decode()
+    assert "every published message is written (1000)" in err.decode()  # of its topics
+    from ros_nodes.reader import iter_raw
+
+    got = {CLOCK_TOPIC: [], IMU_TOPIC: []}
+    for m in iter_raw(path):
+        got[m.topic].append(m.data)
+    assert got[IMU_TOPIC] == [imu for imu, _ in sent]
+    assert got[CLOCK_TOPIC] == [clk for _, clk in sent]
