@@ -220,6 +220,8 @@ class Recorder:
         ``quiet_s``; at most ``max_s``."""
         deadline = time.monotonic() + max_s
         last_count, quiet_since = self.received, time.monotonic()
+        if expected is not None:
+            expected = {t: n for t, n in expected.items() if self._wants(t)}
         while time.monotonic() < deadline:
             if expected is not None and not self.missing(expected):
                 logger.info("every published message is written (%d)", sum(expected.values()))

@@ -78,7 +78,8 @@ def _start_paced_run(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
 
 
 def _children(pid: int) -> dict[str, int]:
-    """The run's node process and recorder process, by role."""
+    """The run's node process and recorder process, by role (the node is the spawned child in
+    a session of its own; the report's spawned process stays in the run's)."""
     found = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -88,12 +89,12 @@ def _children(pid: int) -> dict[str, int]:
             cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
         except OSError:
             continue
-        ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid != pid:
+        _, ppid, _, session = stat.rsplit(")", 1)[1].split()[:4]
+        if int(ppid) != pid:
             continue
         if "ros_nodes.recorder" in cmd:
             found["recorder"] = int(entry.name)
-        elif "spawn_main" in cmd:
+        elif "spawn_main" in cmd and int(session) == int(entry.name):
             found["node"] = int(entry.name)
     return found
 
