@@ -44,7 +44,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ros_nodes.errors import LaunchError, NodeInterrupted, RecordingError
-from ros_nodes.sim_node import SimulationConfig, SimulationSummary, run_simulation
+from ros_nodes.node_config import SimulationConfig, SimulationSummary
 from ros_nodes.source import SampleSource
 
 logger = logging.getLogger(__name__)
@@ -313,6 +313,8 @@ def _simulation_child(
     os.environ.update(env)
     progress = SimulationSummary()
     try:
+        from ros_nodes.sim_node import run_simulation  # rclpy: imported by the node's process
+
         run_simulation(source_factory(), config, domain_id=domain_id,
                        should_stop=lambda: bool(received), progress=progress)
         report = ChildReport("completed", progress)

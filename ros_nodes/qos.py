@@ -19,6 +19,8 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
+from ros_nodes.node_config import QOS_CHOICES as _QOS_CHOICES
+
 #: Infinite duration as rmw spells it (RMW_DURATION_INFINITE).
 _INFINITE_SEC = 9223372036
 _INFINITE_NSEC = 854775807
@@ -35,7 +37,7 @@ def lossless_qos() -> QoSProfile:
 
 
 #: Names of the sensor-stream QoS choices (scenario ``output.ros.qos``, ``--ros-qos``).
-QOS_CHOICES = ("reliable", "sensor-data")
+QOS_CHOICES = _QOS_CHOICES
 
 
 def sensor_qos(choice: str = "reliable") -> QoSProfile:
