@@ -94,8 +94,9 @@ class FeedObserver:
             self._writer.push(float(time), bridge.observe()[2], cars, int(result.iterations),
                               float(result.residual), int(np.count_nonzero(result.forces <= 0.0)))
         except FeedClosed:
-            self.lost_at = float(time)
-            log.warning("the ROS simulation node stopped reading at t = %.6g s", time)
+            first = self._writer.unsent_from_t
+            self.lost_at = float(time) if first is None else first
+            log.warning("the ROS simulation node stopped reading at t = %.6g s", self.lost_at)
         if latch.received:
             raise KeyboardInterrupt(latch.signalled)
         latch.armed = True
@@ -113,27 +114,28 @@ class FeedObserver:
         latch.armed = armed and not latch.received
 
     def record_block(self, block) -> None:
-        """:meth:`record` for each row of a block of steps (the compiled driver's)."""
+        """:meth:`record` for a block of steps (the compiled driver's), sent as one slice."""
         from ros_nodes.feed import FeedClosed
 
-        if self.lost_at is not None:
+        if self.lost_at is not None or block.rows == 0:
             return
+        rows = slice(0, block.rows)
         latch = self._latch
-        for i in range(block.rows):
-            time = float(block.times[i])
-            cars = block.car_acceleration[i, :, 0] if self._cars else None
-            latch.armed = False
-            try:
-                self._writer.push(time, block.observation[i, 2], cars,
-                                  int(block.iterations[i]), float(block.residual[i]),
-                                  int(np.count_nonzero(block.forces[i] <= 0.0)))  # fmt: skip
-            except FeedClosed:
-                self.lost_at = time
-                log.warning("the ROS simulation node stopped reading at t = %.6g s", time)
-                return
-            if latch.received:
-                raise KeyboardInterrupt(latch.signalled)
-            latch.armed = True
+        latch.armed = False  # a signal during the send is taken after the block
+        try:
+            self._writer.push_block(
+                block.times[rows], block.observation[rows, 2],
+                block.car_acceleration[rows, :, 0] if self._cars else None,
+                block.iterations[rows], block.residual[rows],
+                np.count_nonzero(block.forces[rows] <= 0.0, axis=1),
+            )  # fmt: skip
+        except FeedClosed:
+            first = self._writer.unsent_from_t
+            self.lost_at = float(block.times[0]) if first is None else first
+            log.warning("the ROS simulation node stopped reading at t = %.6g s", self.lost_at)
+        if latch.received:
+            raise KeyboardInterrupt(latch.signalled)
+        latch.armed = True
 
 
 @dataclass
@@ -184,7 +186,7 @@ def run_with_recording(
     from cosim.runner import run_scenario
     from ros_nodes.feed import FeedSource, FeedWriter
     from ros_nodes.launch import RosLaunch, SignalLatch
-    from ros_nodes.sim_node import SimulationConfig
+    from ros_nodes.node_config import SimulationConfig
 
     ros = choice.settings
     names = [o.name for o in scenario.observation]
@@ -241,7 +243,7 @@ def run_with_recording(
 def _topic_types(names: list[str], cars: list[int]) -> dict[str, str]:
     """Every topic the node publishes for these points and cars, and its type."""
     from ros_nodes.messages import car_topic, point_topic
-    from ros_nodes.sim_node import CLOCK_TOPIC, DIAGNOSTICS_TOPIC
+    from ros_nodes.node_config import CLOCK_TOPIC, DIAGNOSTICS_TOPIC
 
     imu = "sensor_msgs/msg/Imu"
     return {CLOCK_TOPIC: "rosgraph_msgs/msg/Clock", **{point_topic(n): imu for n in names},

@@ -56,6 +56,8 @@ class FeedWriter:
         self.closed = False
         self.sent_steps = 0
         self.last_sent_t: float | None = None
+        self.unsent_from_t: float | None = None
+        """First step of the batch whose send failed (the first step the node never got)."""
 
     def push(
         self,
@@ -83,6 +85,40 @@ class FeedWriter:
         if self._n == self._batch:
             self.flush()
 
+    def push_block(
+        self,
+        t: np.ndarray,
+        points_z: np.ndarray,
+        cars_z: np.ndarray | None,
+        iterations: np.ndarray,
+        residual: np.ndarray,
+        contact_losses: np.ndarray,
+    ) -> None:
+        """:meth:`push` for n steps at once (``t`` (n,), ``points_z`` (n, P), ``cars_z``
+        (n, C) or None, the rest (n,)): the same batches, copied slice-wise.
+
+        Raises:
+            FeedClosed: the node's process no longer reads (the steps not sent are dropped).
+        """
+        n, k = len(t), 0
+        while k < n:
+            if self.closed:
+                raise FeedClosed("feed closed")
+            i = self._n
+            m = min(n - k, self._batch - i)
+            rows = slice(k, k + m)
+            self._t[i : i + m] = t[rows]
+            self._points[i : i + m, :, 2] = points_z[rows]
+            if self._cars is not None and cars_z is not None:
+                self._cars[i : i + m, :, 2] = cars_z[rows]
+            self._diag[i : i + m, 0] = iterations[rows]
+            self._diag[i : i + m, 1] = residual[rows]
+            self._diag[i : i + m, 2] = contact_losses[rows]
+            self._n = i + m
+            k += m
+            if self._n == self._batch:
+                self.flush()
+
     def flush(self) -> None:
         """Send what is buffered (nothing if empty)."""
         n = self._n
@@ -90,10 +126,13 @@ class FeedWriter:
             return
         cars = None if self._cars is None else self._cars[:n].copy()
         self._n = 0
+        if self.unsent_from_t is None:
+            self.unsent_from_t = float(self._t[0])  # until the send below succeeds
         self._send(("batch", self._t[:n].copy(), self._points[:n].copy(), cars,
                     self._diag[:n].copy()))
         self.sent_steps += n
         self.last_sent_t = float(self._t[n - 1])
+        self.unsent_from_t = None
 
     def finish(self, status: str) -> None:
         """Send the rest and the end marker, then close the pipe (idempotent, never raises)."""
