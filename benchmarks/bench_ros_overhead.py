@@ -6,8 +6,12 @@ the CPU time of the whole process tree, then the ratios ros / no-ros. The target
 speed issue: the ROS wall time at most 1.25 x the no-ROS one for the README main command.
 On a shared machine read the CPU ratio too (it does not depend on what others run).
 
+``--against DIR`` also runs the checkout in DIR (e.g. an older commit; its own copy of the
+scenario, from its folder) the same way, interleaved with this one so that both see the same
+load, and prints its figures after these.
+
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_ros_overhead.py
-       [scenarios/shinkansen-viaduct.toml] [--repeat 3]
+       [scenarios/shinkansen-viaduct.toml] [--repeat 3] [--against DIR]
 """
 
 from __future__ import annotations
@@ -25,12 +29,16 @@ import time
 from pathlib import Path
 
 
-def _run(scenario: Path, mode: str, out: Path) -> tuple[float, float, float]:
+def _run(scenario: Path, mode: str, out: Path, tree: Path | None = None
+         ) -> tuple[float, float, float]:
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    if tree is not None:  # that checkout's code (and no .pyc written into it)
+        env.update(PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(scenario), mode, "--out",
-                    str(out), "--quiet", "--json"], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"))
+    subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(scenario), mode,
+                    "--out", str(out), "--quiet", "--json"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=tree)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -44,24 +52,34 @@ def main() -> int:
     parser.add_argument("scenario", nargs="?", default="scenarios/shinkansen-viaduct.toml",
                         type=Path)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--against", type=Path, default=None,
+                        help="another checkout to run the same way, interleaved")
     args = parser.parse_args()
+    trees: dict[str, Path | None] = {"this checkout": None}
+    if args.against is not None:
+        trees[f"{args.against}"] = args.against.resolve()
     modes = ("--no-ros", "--ros")
-    times: dict[str, list[tuple[float, float, float]]] = {m: [] for m in modes}
+    times = {(k, m): [] for k in trees for m in modes}
     with tempfile.TemporaryDirectory() as tmp:
-        for mode in modes:  # warm the FMU, mode and kernel caches and the imports
-            _run(args.scenario, mode, Path(tmp) / "warm")
-        for _ in range(args.repeat):
+        for tree in trees.values():  # warm the FMU, mode and kernel caches and the imports
             for mode in modes:
-                times[mode].append(_run(args.scenario, mode, Path(tmp) / "run"))
-    med = {m: [statistics.median(x[i] for x in times[m]) for i in range(3)] for m in modes}
-    for m in modes:
-        wall, loop, cpu = med[m]
-        print(f"{m:>8}: wall {wall:6.2f} s, loop {loop:6.2f} s, CPU {cpu:6.2f} s "
-              f"(all: {', '.join(f'{x[0]:.2f}' for x in times[m])})")
-    w = med["--ros"][0] / med["--no-ros"][0]
-    c = med["--ros"][2] / med["--no-ros"][2]
-    print(f"ros / no-ros: wall {w:.3f} (target <= 1.25), CPU {c:.3f}; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+                _run(args.scenario, mode, Path(tmp) / "warm", tree)
+        for _ in range(args.repeat):
+            for name, tree in trees.items():
+                for mode in modes:
+                    times[name, mode].append(_run(args.scenario, mode, Path(tmp) / "run", tree))
+    for name in trees:
+        med = {m: [statistics.median(x[i] for x in times[name, m]) for i in range(3)]
+               for m in modes}
+        print(f"{name}:")
+        for m in modes:
+            wall, loop, cpu = med[m]
+            print(f"  {m:>8}: wall {wall:6.2f} s, loop {loop:6.2f} s, CPU {cpu:6.2f} s "
+                  f"(all: {', '.join(f'{x[0]:.2f}' for x in times[name, m])})")
+        w = med["--ros"][0] / med["--no-ros"][0]
+        c = med["--ros"][2] / med["--no-ros"][2]
+        print(f"  ros / no-ros: wall {w:.3f} (target <= 1.25), CPU {c:.3f}")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
 
