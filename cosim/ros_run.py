@@ -10,6 +10,7 @@ its results; the failure is reported with what ``run.mcap`` holds.
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 from collections.abc import Callable
@@ -193,7 +194,9 @@ def run_with_recording(
     cars = _car_indices(scenario)
     mcap = run_dir / "run.mcap"
     receive, send = multiprocessing.get_context("spawn").Pipe(duplex=False)
-    source = _FeedFactory(receive, scenario.integrator.dt, names, cars, FeedSource)
+    # a partial of a ros_nodes class: unpickling it in the node's process imports nothing of
+    # cosim (this module's scenario types cost that process ~0.15 s of CPU to import)
+    source = functools.partial(FeedSource, receive, scenario.integrator.dt, names, cars)
     config = SimulationConfig(sensors=sensor_specs(scenario), publish_cars=bool(cars),
                               real_time_factor=ros.real_time_factor, qos=ros.qos,
                               sensor_subscribers=ros.sensor_subscribers)
@@ -249,18 +252,6 @@ def _topic_types(names: list[str], cars: list[int]) -> dict[str, str]:
     return {CLOCK_TOPIC: "rosgraph_msgs/msg/Clock", **{point_topic(n): imu for n in names},
             **{car_topic(k): imu for k in cars},
             DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray"}
-
-
-class _FeedFactory:
-    """Picklable source factory for the node's process (holds the pipe's read end)."""
-
-    def __init__(self, conn: Any, dt: float, names: list[str], cars: list[int],
-                 cls: Any) -> None:
-        self.args = (conn, dt, names, cars)
-        self.cls = cls
-
-    def __call__(self) -> Any:
-        return self.cls(*self.args)
 
 
 __all__ = ["FeedObserver", "RosRunError", "RosRunInterrupted", "resolve_settings",
