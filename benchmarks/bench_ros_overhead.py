@@ -6,12 +6,12 @@ the CPU time of the whole process tree, then the ratios ros / no-ros. The target
 speed issue: the ROS wall time at most 1.25 x the no-ROS one for the README main command.
 On a shared machine read the CPU ratio too (it does not depend on what others run).
 
-``--against DIR`` also runs the checkout in DIR (e.g. an older commit; its own copy of the
-scenario, from its folder) the same way, interleaved with this one so that both see the same
-load, and prints its figures after these.
+``--against DIR`` (repeatable) also runs the checkout in DIR (e.g. an older commit, from
+``git archive``; its own copy of the scenario) the same way, interleaved with this one so
+that all see the same load, and prints its figures after these.
 
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_ros_overhead.py
-       [scenarios/shinkansen-viaduct.toml] [--repeat 3] [--against DIR]
+       [scenarios/shinkansen-viaduct.toml] [--repeat 3] [--against DIR ...]
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ def main() -> int:
     parser.add_argument("scenario", nargs="?", default="scenarios/shinkansen-viaduct.toml",
                         type=Path)
     parser.add_argument("--repeat", type=int, default=3)
-    parser.add_argument("--against", type=Path, default=None,
-                        help="another checkout to run the same way, interleaved")
+    parser.add_argument("--against", type=Path, action="append", default=[],
+                        help="another checkout to run the same way, interleaved (repeatable)")
     args = parser.parse_args()
     trees: dict[str, Path | None] = {"this checkout": None}
-    if args.against is not None:
-        trees[f"{args.against}"] = args.against.resolve()
+    for other in args.against:
+        trees[f"{other}"] = other.resolve()
     modes = ("--no-ros", "--ros")
     times = {(k, m): [] for k in trees for m in modes}
     with tempfile.TemporaryDirectory() as tmp:
