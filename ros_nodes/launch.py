@@ -196,6 +196,8 @@ class RecorderProcess:
         self._log = open(log_path, "ab") if log_path else subprocess.DEVNULL
         self.ready = threading.Event()
         self.errors: list[str] = []
+        self.closed_messages: int | None = None
+        """Messages in the file as the recorder closed it (its ``CLOSED n`` line), or None."""
         self.proc = subprocess.Popen(cmd, env=dict(env), stdout=subprocess.PIPE,
                                      stderr=self._log, stdin=subprocess.PIPE,
                                      start_new_session=True)
@@ -213,6 +215,8 @@ class RecorderProcess:
                 self.ready.set()
             elif line.startswith("ERROR "):
                 self.errors.append(line[6:])
+            elif line.startswith("CLOSED ") and line[7:].isdigit():
+                self.closed_messages = int(line[7:])
 
     def wait_ready(self, timeout_s: float) -> None:
         """Block until READY.
@@ -540,8 +544,6 @@ class RosLaunch:
 
     def stop(self, grace_s: float = 0.0) -> RosRunResult:
         """Stop the node (after ``grace_s``) and the recorder; say what happened."""
-        from ros_nodes.reader import recording_state
-
         self._stop_child(grace_s)
         code = self.recorder.stop() if self.recorder is not None else 0
         problems = []
@@ -558,10 +560,17 @@ class RosLaunch:
             how = (f"killed by {_signal_name(-code)}" if code < 0
                    else f"failed: {errors}" if errors else f"exited with code {code}")
             problems.append(f"recorder {how}")
-        state = recording_state(self.mcap_path)
         summary = report.summary if report is not None else SimulationSummary()
+        held = self.recorder.closed_messages if self.recorder is not None else None
+        if code == 0 and held is not None:  # closed, and the recorder says with how many
+            closed, messages = True, held
+        else:  # read the file: what a reader would recover
+            from ros_nodes.reader import recording_state
+
+            state = recording_state(self.mcap_path)
+            closed, messages = state.closed, state.messages
         return RosRunResult(self.mcap_path, self.domain.domain_id, summary, code, report,
-                            problems, state.closed, state.messages)
+                            problems, closed, messages)
 
 
 @contextlib.contextmanager

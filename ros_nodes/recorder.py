@@ -15,8 +15,10 @@ A write that fails (full disk) stops the recording: the file keeps its complete 
 Run as a process: ``python -m ros_nodes.recorder TOPIC[:TYPE]... -o FILE [--regex RE] [--all]
 [--ready] [--stop-on-eof] [--bag]``; ``--bag`` writes rosbag2's ``metadata.yaml`` beside it;
 ``--ready`` prints ``READY`` on stdout once the typed
-subscriptions exist, ``--stop-on-eof`` also stops when stdin reaches end of file (the launching
-process died); a failure is printed as one ``ERROR <message>`` line on stdout (exit code 2).
+subscriptions exist and ``CLOSED <messages>`` once the file is closed, ``--stop-on-eof`` also
+stops when stdin reaches end of file (the launching process died) or at a line
+``EXPECT {json}`` (the published counts, see :meth:`StopFlag.watch_stdin`); a failure is
+printed as one ``ERROR <message>`` line on stdout (exit code 2).
 """
 
 from __future__ import annotations
@@ -386,6 +388,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
     logger.info("%s: %d messages %s", summary.path, summary.total, summary.counts)
+    if args.ready:  # the launcher's: what the closed file holds, without reading it again
+        sys.stdout.write(f"CLOSED {summary.total}\n")
+        sys.stdout.flush()
     return 0
 
 

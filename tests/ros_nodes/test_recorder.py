@@ -253,11 +253,12 @@ def test_recorder_stops_once_the_expected_counts_are_written(tmp_path: Path,
         proc.stdin.write(f'EXPECT {{"{IMU_TOPIC}": 500, "{CLOCK_TOPIC}": 500, '
                          f'"/not/recorded": 7}}\n'.encode())  # fmt: skip
         proc.stdin.flush()
-        _, err = proc.communicate(timeout=30)
+        out, err = proc.communicate(timeout=30)
     finally:
         pub.close()
     assert proc.returncode == 0, err.decode()
     assert "every published message is written (1000)" in err.decode()  # of its topics
+    assert out.decode().splitlines() == ["CLOSED 1000"]  # what the launcher reports as held
     from ros_nodes.reader import iter_raw
 
     got = {CLOCK_TOPIC: [], IMU_TOPIC: []}
