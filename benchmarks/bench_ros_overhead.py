@@ -4,7 +4,8 @@ Runs the two alternately (warm caches: one untimed run of each first), REPEAT ti
 prints per mode the median wall time, the median loop time (summary.json's wall_time_s) and
 the CPU time of the whole process tree, then the ratios ros / no-ros. The target of the
 speed issue: the ROS wall time at most 1.25 x the no-ROS one for the README main command.
-On a shared machine read the CPU ratio too (it does not depend on what others run).
+On a shared machine read the CPU ratio too (it depends less on what others run), and the
+ratio of the best (shortest) runs of each mode, the nearest to a quiet machine's figure.
 
 ``--against DIR`` (repeatable) also runs the checkout in DIR (e.g. an older commit, from
 ``git archive``; its own copy of the scenario) the same way, interleaved with this one so
@@ -78,7 +79,9 @@ def main() -> int:
                   f"(all: {', '.join(f'{x[0]:.2f}' for x in times[name, m])})")
         w = med["--ros"][0] / med["--no-ros"][0]
         c = med["--ros"][2] / med["--no-ros"][2]
-        print(f"  ros / no-ros: wall {w:.3f} (target <= 1.25), CPU {c:.3f}")
+        best = {m: min(x[0] for x in times[name, m]) for m in modes}
+        print(f"  ros / no-ros: wall {w:.3f} (target <= 1.25), CPU {c:.3f}; best of "
+              f"{args.repeat} each: wall {best['--ros'] / best['--no-ros']:.3f}")
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
