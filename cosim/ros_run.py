@@ -185,7 +185,7 @@ def run_with_recording(
         KeyboardInterrupt is never raised; other errors of the run propagate as without ROS.
     """
     from cosim.runner import run_scenario
-    from ros_nodes.feed import FeedSource, FeedWriter
+    from ros_nodes.feed import FeedSource, FeedWriter, feed_pipe
     from ros_nodes.launch import RosLaunch, SignalLatch
     from ros_nodes.node_config import SimulationConfig
 
@@ -193,7 +193,7 @@ def run_with_recording(
     names = [o.name for o in scenario.observation]
     cars = _car_indices(scenario)
     mcap = run_dir / "run.mcap"
-    receive, send = multiprocessing.get_context("spawn").Pipe(duplex=False)
+    receive, send = feed_pipe(multiprocessing.get_context("spawn"))
     # a partial of a ros_nodes class: unpickling it in the node's process imports nothing of
     # cosim (this module's scenario types cost that process ~0.15 s of CPU to import)
     source = functools.partial(FeedSource, receive, scenario.integrator.dt, names, cars)

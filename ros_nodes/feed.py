@@ -15,9 +15,17 @@ contact losses); then one ``("end", status)``, status ``"completed"``, ``"failed
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import multiprocessing
 from collections.abc import Iterator, Sequence
 from multiprocessing.connection import Connection
+from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # not POSIX
+    fcntl = None  # type: ignore[assignment]
 
 import numpy as np
 
@@ -27,6 +35,23 @@ logger = logging.getLogger(__name__)
 
 #: Steps per batch: a few kB per send, and 50 ms of simulated time at a 1 ms step.
 DEFAULT_BATCH_STEPS = 50
+
+#: Pipe buffer asked for (Linux's default limit for F_SETPIPE_SZ): about 190 batches of three
+#: points, ~9,500 steps, against ~12 batches in the default 64 KiB.
+PIPE_BYTES = 1 << 20
+
+
+def feed_pipe(ctx: Any = multiprocessing) -> tuple[Connection, Connection]:
+    """(read end, write end) of a one-way pipe for the feed, its buffer enlarged to
+    :data:`PIPE_BYTES` where the system allows (Linux): the run then never waits while the
+    node's process starts up and matches the recorder (it fills the buffer meanwhile), and the
+    buffer still bounds the memory when the node falls behind."""
+    receive, send = ctx.Pipe(duplex=False)
+    set_size = getattr(fcntl, "F_SETPIPE_SZ", None) if fcntl is not None else None
+    if set_size is not None:
+        with contextlib.suppress(OSError):  # above the system's limit: keep the default
+            fcntl.fcntl(send.fileno(), set_size, PIPE_BYTES)
+    return receive, send
 
 
 class FeedClosed(Exception):

@@ -72,3 +72,32 @@ def test_a_closed_feed_says_from_which_step_nothing_arrived() -> None:
         writer.push_block(t[4:], one[4:, None], None, one[4:], one[4:], one[4:])
     assert writer.last_sent_t == t[3]
     assert writer.unsent_from_t == t[4]
+
+
+def test_feed_pipe_holds_the_start_of_a_run_without_a_reader() -> None:
+    # While the node's process starts and matches the recorder nobody reads the feed: the
+    # run must not stall on it for the first thousands of steps (the default 64 KiB pipe
+    # held ~600 steps of the main command).
+    import fcntl
+    import threading
+    from pathlib import Path
+
+    from ros_nodes.feed import PIPE_BYTES, feed_pipe
+
+    limit = int(Path("/proc/sys/fs/pipe-max-size").read_text())
+    if limit < PIPE_BYTES:
+        pytest.skip(f"pipe-max-size {limit} < {PIPE_BYTES}")
+    receive, send = feed_pipe()
+    assert fcntl.fcntl(send.fileno(), fcntl.F_GETPIPE_SZ) == PIPE_BYTES
+    writer = FeedWriter(send, 3, 0)
+    t = (np.arange(5000) + 1) * 1e-3
+    z = np.zeros(5000)
+    done = threading.Event()
+
+    def push() -> None:
+        writer.push_block(t, np.zeros((5000, 3)), None, z, z, z)
+        done.set()
+
+    threading.Thread(target=push, daemon=True).start()
+    assert done.wait(10.0), "5000 steps did not fit into the feed without a reader"
+    receive.close()
