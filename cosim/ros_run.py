@@ -193,7 +193,8 @@ def run_with_recording(
     names = [o.name for o in scenario.observation]
     cars = _car_indices(scenario)
     mcap = run_dir / "run.mcap"
-    receive, send = feed_pipe(multiprocessing.get_context("spawn"))
+    receive, send = feed_pipe(multiprocessing.get_context("spawn"),
+                              large=ros.real_time_factor is None)
     # a partial of a ros_nodes class: unpickling it in the node's process imports nothing of
     # cosim (this module's scenario types cost that process ~0.15 s of CPU to import)
     source = functools.partial(FeedSource, receive, scenario.integrator.dt, names, cars)

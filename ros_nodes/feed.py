@@ -41,14 +41,17 @@ DEFAULT_BATCH_STEPS = 50
 PIPE_BYTES = 1 << 20
 
 
-def feed_pipe(ctx: Any = multiprocessing) -> tuple[Connection, Connection]:
-    """(read end, write end) of a one-way pipe for the feed, its buffer enlarged to
-    :data:`PIPE_BYTES` where the system allows (Linux): the run then never waits while the
-    node's process starts up and matches the recorder (it fills the buffer meanwhile), and the
-    buffer still bounds the memory when the node falls behind."""
+def feed_pipe(ctx: Any = multiprocessing, *, large: bool = True
+              ) -> tuple[Connection, Connection]:
+    """(read end, write end) of a one-way pipe for the feed; with ``large`` its buffer is
+    enlarged to :data:`PIPE_BYTES` where the system allows (Linux): the run then never waits
+    while the node's process starts up and matches the recorder (it fills the buffer
+    meanwhile), and the buffer still bounds the memory when the node falls behind. A paced
+    run keeps the default buffer, so its loop stays within ~600 steps of what is published
+    (a Ctrl-C then stops the run itself, not only the stream)."""
     receive, send = ctx.Pipe(duplex=False)
     set_size = getattr(fcntl, "F_SETPIPE_SZ", None) if fcntl is not None else None
-    if set_size is not None:
+    if large and set_size is not None:
         with contextlib.suppress(OSError):  # above the system's limit: keep the default
             fcntl.fcntl(send.fileno(), set_size, PIPE_BYTES)
     return receive, send
