@@ -10,6 +10,7 @@ its results; the failure is reported with what ``run.mcap`` holds.
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 from collections.abc import Callable
@@ -94,34 +95,48 @@ class FeedObserver:
             self._writer.push(float(time), bridge.observe()[2], cars, int(result.iterations),
                               float(result.residual), int(np.count_nonzero(result.forces <= 0.0)))
         except FeedClosed:
-            self.lost_at = float(time)
-            log.warning("the ROS simulation node stopped reading at t = %.6g s", time)
+            first = self._writer.unsent_from_t
+            self.lost_at = float(time) if first is None else first
+            log.warning("the ROS simulation node stopped reading at t = %.6g s", self.lost_at)
         if latch.received:
             raise KeyboardInterrupt(latch.signalled)
         latch.armed = True
 
-    def record_block(self, block) -> None:
-        """:meth:`record` for each row of a block of steps (the compiled driver's)."""
-        from ros_nodes.feed import FeedClosed
-
-        if self.lost_at is not None:
+    def loop_finished(self, status: str) -> None:
+        """The loop is over (the runner calls this before the report): a completed run's last
+        steps and the end marker go to the node now, so publishing the rest, the
+        acknowledgements and the recorder's close overlap the report instead of following it.
+        Any other end is left to :func:`run_with_recording`, which knows how it ended."""
+        if status != "completed" or self.lost_at is not None:
             return
         latch = self._latch
-        for i in range(block.rows):
-            time = float(block.times[i])
-            cars = block.car_acceleration[i, :, 0] if self._cars else None
-            latch.armed = False
-            try:
-                self._writer.push(time, block.observation[i, 2], cars,
-                                  int(block.iterations[i]), float(block.residual[i]),
-                                  int(np.count_nonzero(block.forces[i] <= 0.0)))  # fmt: skip
-            except FeedClosed:
-                self.lost_at = time
-                log.warning("the ROS simulation node stopped reading at t = %.6g s", time)
-                return
-            if latch.received:
-                raise KeyboardInterrupt(latch.signalled)
-            latch.armed = True
+        armed, latch.armed = latch.armed, False  # a signal now is taken after the report
+        self._writer.finish("completed")
+        latch.armed = armed and not latch.received
+
+    def record_block(self, block) -> None:
+        """:meth:`record` for a block of steps (the compiled driver's), sent as one slice."""
+        from ros_nodes.feed import FeedClosed
+
+        if self.lost_at is not None or block.rows == 0:
+            return
+        rows = slice(0, block.rows)
+        latch = self._latch
+        latch.armed = False  # a signal during the send is taken after the block
+        try:
+            self._writer.push_block(
+                block.times[rows], block.observation[rows, 2],
+                block.car_acceleration[rows, :, 0] if self._cars else None,
+                block.iterations[rows], block.residual[rows],
+                np.count_nonzero(block.forces[rows] <= 0.0, axis=1),
+            )  # fmt: skip
+        except FeedClosed:
+            first = self._writer.unsent_from_t
+            self.lost_at = float(block.times[0]) if first is None else first
+            log.warning("the ROS simulation node stopped reading at t = %.6g s", self.lost_at)
+        if latch.received:
+            raise KeyboardInterrupt(latch.signalled)
+        latch.armed = True
 
 
 @dataclass
@@ -170,21 +185,25 @@ def run_with_recording(
         KeyboardInterrupt is never raised; other errors of the run propagate as without ROS.
     """
     from cosim.runner import run_scenario
-    from ros_nodes.feed import FeedSource, FeedWriter
+    from ros_nodes.feed import FeedSource, FeedWriter, feed_pipe
     from ros_nodes.launch import RosLaunch, SignalLatch
-    from ros_nodes.sim_node import SimulationConfig
+    from ros_nodes.node_config import SimulationConfig
 
     ros = choice.settings
     names = [o.name for o in scenario.observation]
     cars = _car_indices(scenario)
     mcap = run_dir / "run.mcap"
-    receive, send = multiprocessing.get_context("spawn").Pipe(duplex=False)
-    source = _FeedFactory(receive, scenario.integrator.dt, names, cars, FeedSource)
+    receive, send = feed_pipe(multiprocessing.get_context("spawn"),
+                              large=ros.real_time_factor is None)
+    # a partial of a ros_nodes class: unpickling it in the node's process imports nothing of
+    # cosim (this module's scenario types cost that process ~0.15 s of CPU to import)
+    source = functools.partial(FeedSource, receive, scenario.integrator.dt, names, cars)
     config = SimulationConfig(sensors=sensor_specs(scenario), publish_cars=bool(cars),
                               real_time_factor=ros.real_time_factor, qos=ros.qos,
                               sensor_subscribers=ros.sensor_subscribers)
     launch = RosLaunch(source, mcap, config=config, domain=choice.domain,
-                       discovery=ros.discovery, recorder_log=run_dir / "recorder.log")
+                       discovery=ros.discovery, recorder_log=run_dir / "recorder.log",
+                       topic_types=_topic_types(names, cars) if ros.qos == "reliable" else None)
     writer = FeedWriter(send, len(names), len(cars))
     outcome = None
     with SignalLatch() as latch:
@@ -197,8 +216,10 @@ def run_with_recording(
                 status = "interrupted"
             else:
                 latch.armed = True
+                # the report's own process imports while the run steps, as without ROS
                 outcome = run_scenario(scenario, run_dir=run_dir, scenario_text=scenario_text,
-                                       progress=progress, extra_observers=[observer])
+                                       progress=progress, extra_observers=[observer],
+                                       overlap_report=True)
                 status = "completed" if outcome.error is None else f"failed: {outcome.error}"
         except KeyboardInterrupt:
             status = "interrupted"
@@ -223,16 +244,15 @@ def run_with_recording(
     return outcome, result
 
 
-class _FeedFactory:
-    """Picklable source factory for the node's process (holds the pipe's read end)."""
+def _topic_types(names: list[str], cars: list[int]) -> dict[str, str]:
+    """Every topic the node publishes for these points and cars, and its type."""
+    from ros_nodes.messages import car_topic, point_topic
+    from ros_nodes.node_config import CLOCK_TOPIC, DIAGNOSTICS_TOPIC
 
-    def __init__(self, conn: Any, dt: float, names: list[str], cars: list[int],
-                 cls: Any) -> None:
-        self.args = (conn, dt, names, cars)
-        self.cls = cls
-
-    def __call__(self) -> Any:
-        return self.cls(*self.args)
+    imu = "sensor_msgs/msg/Imu"
+    return {CLOCK_TOPIC: "rosgraph_msgs/msg/Clock", **{point_topic(n): imu for n in names},
+            **{car_topic(k): imu for k in cars},
+            DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray"}
 
 
 __all__ = ["FeedObserver", "RosRunError", "RosRunInterrupted", "resolve_settings",

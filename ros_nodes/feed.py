@@ -15,9 +15,17 @@ contact losses); then one ``("end", status)``, status ``"completed"``, ``"failed
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import multiprocessing
 from collections.abc import Iterator, Sequence
 from multiprocessing.connection import Connection
+from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # not POSIX
+    fcntl = None  # type: ignore[assignment]
 
 import numpy as np
 
@@ -27,6 +35,26 @@ logger = logging.getLogger(__name__)
 
 #: Steps per batch: a few kB per send, and 50 ms of simulated time at a 1 ms step.
 DEFAULT_BATCH_STEPS = 50
+
+#: Pipe buffer asked for (Linux's default limit for F_SETPIPE_SZ): about 190 batches of three
+#: points, ~9,500 steps, against ~12 batches in the default 64 KiB.
+PIPE_BYTES = 1 << 20
+
+
+def feed_pipe(ctx: Any = multiprocessing, *, large: bool = True
+              ) -> tuple[Connection, Connection]:
+    """(read end, write end) of a one-way pipe for the feed; with ``large`` its buffer is
+    enlarged to :data:`PIPE_BYTES` where the system allows (Linux): the run then never waits
+    while the node's process starts up and matches the recorder (it fills the buffer
+    meanwhile), and the buffer still bounds the memory when the node falls behind. A paced
+    run keeps the default buffer, so its loop stays within ~600 steps of what is published
+    (a Ctrl-C then stops the run itself, not only the stream)."""
+    receive, send = ctx.Pipe(duplex=False)
+    set_size = getattr(fcntl, "F_SETPIPE_SZ", None) if fcntl is not None else None
+    if large and set_size is not None:
+        with contextlib.suppress(OSError):  # above the system's limit: keep the default
+            fcntl.fcntl(send.fileno(), set_size, PIPE_BYTES)
+    return receive, send
 
 
 class FeedClosed(Exception):
@@ -56,6 +84,8 @@ class FeedWriter:
         self.closed = False
         self.sent_steps = 0
         self.last_sent_t: float | None = None
+        self.unsent_from_t: float | None = None
+        """First step of the batch whose send failed (the first step the node never got)."""
 
     def push(
         self,
@@ -83,6 +113,40 @@ class FeedWriter:
         if self._n == self._batch:
             self.flush()
 
+    def push_block(
+        self,
+        t: np.ndarray,
+        points_z: np.ndarray,
+        cars_z: np.ndarray | None,
+        iterations: np.ndarray,
+        residual: np.ndarray,
+        contact_losses: np.ndarray,
+    ) -> None:
+        """:meth:`push` for n steps at once (``t`` (n,), ``points_z`` (n, P), ``cars_z``
+        (n, C) or None, the rest (n,)): the same batches, copied slice-wise.
+
+        Raises:
+            FeedClosed: the node's process no longer reads (the steps not sent are dropped).
+        """
+        n, k = len(t), 0
+        while k < n:
+            if self.closed:
+                raise FeedClosed("feed closed")
+            i = self._n
+            m = min(n - k, self._batch - i)
+            rows = slice(k, k + m)
+            self._t[i : i + m] = t[rows]
+            self._points[i : i + m, :, 2] = points_z[rows]
+            if self._cars is not None and cars_z is not None:
+                self._cars[i : i + m, :, 2] = cars_z[rows]
+            self._diag[i : i + m, 0] = iterations[rows]
+            self._diag[i : i + m, 1] = residual[rows]
+            self._diag[i : i + m, 2] = contact_losses[rows]
+            self._n = i + m
+            k += m
+            if self._n == self._batch:
+                self.flush()
+
     def flush(self) -> None:
         """Send what is buffered (nothing if empty)."""
         n = self._n
@@ -90,10 +154,13 @@ class FeedWriter:
             return
         cars = None if self._cars is None else self._cars[:n].copy()
         self._n = 0
+        if self.unsent_from_t is None:
+            self.unsent_from_t = float(self._t[0])  # until the send below succeeds
         self._send(("batch", self._t[:n].copy(), self._points[:n].copy(), cars,
                     self._diag[:n].copy()))
         self.sent_steps += n
         self.last_sent_t = float(self._t[n - 1])
+        self.unsent_from_t = None
 
     def finish(self, status: str) -> None:
         """Send the rest and the end marker, then close the pipe (idempotent, never raises)."""
