@@ -13,6 +13,10 @@ that all see the same load, and prints its figures after these.
 
 Usage: OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/bench_ros_overhead.py
        [scenarios/shinkansen-viaduct.toml] [--repeat 3] [--against DIR ...]
+       [--set track.irregularity.seeds=[]]
+
+The reference scenario lists five irregularity seeds, so by default each run is the README's
+main command: five coupled runs, the first one published and recorded with ``--ros``.
 """
 
 from __future__ import annotations
@@ -30,15 +34,16 @@ import time
 from pathlib import Path
 
 
-def _run(scenario: Path, mode: str, out: Path, tree: Path | None = None
-         ) -> tuple[float, float, float]:
+def _run(scenario: Path, mode: str, out: Path, tree: Path | None = None,
+         sets: tuple[str, ...] = ()) -> tuple[float, float, float]:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    extra = [arg for item in sets if tree is None for arg in ("--set", item)]
     if tree is not None:  # that checkout's code (and no .pyc written into it)
         env.update(PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(scenario), mode,
-                    "--out", str(out), "--quiet", "--json"], check=True,
+                    "--out", str(out), "--quiet", "--json", *extra], check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=tree)
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -55,6 +60,9 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--against", type=Path, action="append", default=[],
                         help="another checkout to run the same way, interleaved (repeatable)")
+    parser.add_argument("--set", dest="sets", action="append", default=[], metavar="PATH=VALUE",
+                        help="a scenario override for this checkout's runs (repeatable), e.g. "
+                        "track.irregularity.seeds=[] for the reference's seed 1 alone")
     args = parser.parse_args()
     trees: dict[str, Path | None] = {"this checkout": None}
     for other in args.against:
@@ -64,11 +72,12 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for tree in trees.values():  # warm the FMU, mode and kernel caches and the imports
             for mode in modes:
-                _run(args.scenario, mode, Path(tmp) / "warm", tree)
+                _run(args.scenario, mode, Path(tmp) / "warm", tree, tuple(args.sets))
         for _ in range(args.repeat):
             for name, tree in trees.items():
                 for mode in modes:
-                    times[name, mode].append(_run(args.scenario, mode, Path(tmp) / "run", tree))
+                    times[name, mode].append(
+                        _run(args.scenario, mode, Path(tmp) / "run", tree, tuple(args.sets)))
     for name in trees:
         med = {m: [statistics.median(x[i] for x in times[name, m]) for i in range(3)]
                for m in modes}
