@@ -205,9 +205,11 @@ def test_bad_sweep_file_is_one_line_per_problem(
 
 
 def test_ctrl_c_exits_130_and_keeps_a_consistent_table(folder: Path, scheduler: str) -> None:
+    # 120 points: the cluster's workers, warm from earlier tests, must not finish them all
+    # before the signal lands (24 points once did, and the signal met the exiting process)
     (folder / "sweep.toml").write_text(
         SWEEP.replace("values = [250.0, 300.0]", "values = [" + ", ".join(
-            str(v) for v in range(120, 240, 10)) + "]")
+            str(v) for v in range(120, 420, 5)) + "]")
     )  # fmt: skip
     out = folder / "out"
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
@@ -228,7 +230,7 @@ def test_ctrl_c_exits_130_and_keeps_a_consistent_table(folder: Path, scheduler: 
         if proc.poll() is None:
             proc.kill()
     rows = read_rows(out / "sweep.parquet")
-    assert 0 < len(rows) < 24 and all(r["status"] == "ok" for r in rows)
+    assert 0 < len(rows) < 120 and all(r["status"] == "ok" for r in rows)
     assert len({r["point"] for r in rows}) == len(rows)
 
 
