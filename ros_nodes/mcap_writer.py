@@ -14,12 +14,13 @@ is a rosbag2 bag (``ros2 bag info DIR``, ``rosbags.rosbag2.Reader(DIR)``).
 Write path: :meth:`Ros2McapWriter.write` only appends the message to lists; the messages go
 into the chunk in blocks (when a chunk's worth is waiting, at every flush and at close): their
 Message record heads built in one numpy array, joined with the payloads in arrival order, and
-the chunk's message index kept as arrays (as ``ros_nodes.mcap_bulk`` does for same-layout
-blocks). mcap's per-message ``add_message`` (about 40-50 us a message in Python: a record
-object, eight ``struct.pack`` calls, an index tuple, and two more packs per index entry at the
-chunk's end) was the recorder's largest cost. The file is byte-for-byte what mcap's writer
-writes for the same messages in the same order (``tests/ros_nodes/test_recorder.py``); chunk
-compression, chunk indexes, statistics and the summary stay mcap's own.
+the chunk's message index kept as arrays (``ros_nodes.mcap_records``, shared with
+``cosim.shm.mcap_bulk`` for same-layout blocks). mcap's per-message ``add_message`` (about
+40-50 us a message in Python: a record object, eight ``struct.pack`` calls, an index tuple,
+and two more packs per index entry at the chunk's end) was the recorder's largest cost. The
+file is byte-for-byte what mcap's writer writes for the same messages in the same order
+(``tests/ros_nodes/test_recorder.py``); chunk compression, chunk indexes, statistics and the
+summary stay mcap's own.
 
 Fault tolerance: the chunk in progress is written out at least every ``flush_interval_s`` of
 log time, so a recorder that is killed loses at most that much and leaves a file whose complete
@@ -43,6 +44,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from ros_nodes.errors import RecordingError
+from ros_nodes.mcap_records import MESSAGE_HEAD, MESSAGE_OPCODE, ArrayIndex
 from ros_nodes.msgdefs import leading_stamp, normalize_type, schema_text
 
 logger = logging.getLogger(__name__)
@@ -50,35 +52,6 @@ logger = logging.getLogger(__name__)
 
 _LE_STAMP = struct.Struct("<iI")
 _BE_STAMP = struct.Struct(">iI")
-
-#: Head of an MCAP Message record: opcode, record length, channel id, sequence, log time,
-#: publish time (31 bytes, little endian, packed); the payload follows.
-_MESSAGE_HEAD = np.dtype({
-    "names": ["op", "length", "channel", "sequence", "log_time", "publish_time"],
-    "formats": ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"],
-    "offsets": [0, 1, 9, 11, 15, 23],
-    "itemsize": 31,
-})
-_MESSAGE_OPCODE = 0x05
-_MESSAGE_INDEX_OPCODE = 0x07
-
-
-class _ArrayIndex:
-    """One channel's message index in the chunk in progress: (log time, offset) arrays,
-    written in one piece (in place of mcap's MessageIndex, which packs every entry)."""
-
-    def __init__(self, channel_id: int) -> None:
-        self.channel_id = channel_id
-        self.parts: list[np.ndarray] = []
-
-    def write(self, stream: Any) -> None:
-        pairs = np.concatenate(self.parts) if self.parts else np.zeros((0, 2), np.uint64)
-        stream.start_record(_MESSAGE_INDEX_OPCODE)
-        stream.write2(self.channel_id)
-        stream.write4(pairs.shape[0] * 16)
-        stream.write(pairs.astype("<u8").tobytes())
-        stream.finish_record()
-
 
 class _BlockAppender:
     """Appends blocks of messages to an mcap ``Writer``'s chunk in progress.
@@ -117,9 +90,9 @@ class _BlockAppender:
         if n == 0:
             return
         sizes = np.fromiter(map(len, payloads), dtype=np.uint64, count=n)
-        head = np.empty(n, _MESSAGE_HEAD)
-        head["op"] = _MESSAGE_OPCODE
-        head["length"] = sizes + np.uint64(_MESSAGE_HEAD.itemsize - 9)
+        head = np.empty(n, MESSAGE_HEAD)
+        head["op"] = MESSAGE_OPCODE
+        head["length"] = sizes + np.uint64(MESSAGE_HEAD.itemsize - 9)
         cids = np.array(channels, dtype=np.uint16)
         head["channel"] = cids
         head["sequence"] = sequences
@@ -127,7 +100,7 @@ class _BlockAppender:
         head["log_time"] = logs
         head["publish_time"] = publish_times
         heads = head.tobytes()
-        w = _MESSAGE_HEAD.itemsize
+        w = MESSAGE_HEAD.itemsize
         parts: list[bytes] = [b""] * (2 * n)
         parts[0::2] = [heads[i : i + w] for i in range(0, n * w, w)]
         parts[1::2] = payloads
@@ -137,8 +110,8 @@ class _BlockAppender:
         for cid in dict.fromkeys(channels):  # first-seen order, as mcap's own index dict
             sel = cids == cid
             index = chunk.message_indices.get(cid)
-            if not isinstance(index, _ArrayIndex):
-                index = chunk.message_indices[cid] = _ArrayIndex(cid)
+            if not isinstance(index, ArrayIndex):
+                index = chunk.message_indices[cid] = ArrayIndex(cid)
             index.parts.append(np.stack([logs[sel], offsets[sel]], axis=1))
             stats.channel_message_counts[cid] += int(np.count_nonzero(sel))
         first, last = int(logs.min()), int(logs.max())

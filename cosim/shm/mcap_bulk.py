@@ -24,43 +24,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cosim.shm.errors import ShmError
+from ros_nodes.mcap_records import (
+    HEAD_FORMATS,
+    HEAD_NAMES,
+    HEAD_OFFSETS,
+    HEAD_SIZE,
+    ArrayIndex,
+)
 
 __all__ = ["BulkChunkBuilder", "attach", "message_dtype"]
-
-_MESSAGE_OPCODE = 0x05
-_MESSAGE_INDEX_OPCODE = 0x07
-_HEAD = 1 + 8 + 2 + 4 + 8 + 8
-"""opcode, record length, channel id, sequence, log time, publish time."""
-
 
 def message_dtype(payload_size: int, fields: dict[str, tuple[str, int]]) -> np.dtype:
     """Packed dtype of one Message record whose payload (``payload_size`` bytes) has
     ``fields`` (name -> (numpy format, byte offset in the payload)) patched per message."""
-    names = ["op", "length", "channel", "sequence", "log_time", "publish_time"]
-    formats = ["u1", "<u8", "<u2", "<u4", "<u8", "<u8"]
-    offsets = [0, 1, 9, 11, 15, 23]
+    names, formats, offsets = list(HEAD_NAMES), list(HEAD_FORMATS), list(HEAD_OFFSETS)
     for name, (fmt, off) in fields.items():
         names.append(name)
         formats.append(fmt)
-        offsets.append(_HEAD + off)
+        offsets.append(HEAD_SIZE + off)
     return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                     "itemsize": _HEAD + payload_size})  # fmt: skip
-
-
-class _ArrayIndex:
-    """One channel's message index in a chunk: (log time, offset) pairs as arrays."""
-
-    def __init__(self, channel_id: int) -> None:
-        self.channel_id = channel_id
-        self.parts: list[NDArray[np.uint64]] = []
-
-    def write(self, stream: Any) -> None:
-        pairs = np.concatenate(self.parts) if self.parts else np.zeros((0, 2), np.uint64)
-        stream.start_record(_MESSAGE_INDEX_OPCODE)
-        stream.write2(self.channel_id)
-        stream.write4(pairs.shape[0] * 16)
-        stream.write(pairs.astype("<u8").tobytes())
-        stream.finish_record()
+                     "itemsize": HEAD_SIZE + payload_size})  # fmt: skip
 
 
 class BulkChunkBuilder:
@@ -94,10 +77,10 @@ class BulkChunkBuilder:
         self.num_messages += 1
         message.write(self.record_writer)
 
-    def _index(self, channel_id: int) -> _ArrayIndex:
+    def _index(self, channel_id: int) -> ArrayIndex:
         idx = self.message_indices.get(channel_id)
         if idx is None:
-            idx = self.message_indices[channel_id] = _ArrayIndex(channel_id)
+            idx = self.message_indices[channel_id] = ArrayIndex(channel_id)
         return idx
 
     def _times(self, first: int, last: int) -> None:
