@@ -328,8 +328,12 @@ class _Assembler:
 
 END_LENGTH = 5.0
 """Length (m) before each held rail end over which pads and bed springs stiffen."""
-END_STIFFENING = 20.0
-"""Their stiffness factor at the held end (1 at ``END_LENGTH`` from it)."""
+END_STIFFENING = 5.0
+"""Their stiffness factor at the held end (1 at ``END_LENGTH`` from it). Not more: at 20 the
+pads there (1.2e9 N/m) were as stiff as the wheel-rail contact (1.1e9 N/m), the wheel on that
+stiff end resonated near 110-120 Hz, and the fastenings passing at v / 0.625 m (107-113 Hz at
+240-255 km/h) drove it off the rail (tests/bridge_solver/test_track.py, a wheel leaving the
+track; docs/track-structure.md, "Track ends")."""
 
 
 def end_stiffening(x: NDArray[np.float64], x0: float, x1: float) -> NDArray[np.float64]:
@@ -339,7 +343,9 @@ def end_stiffening(x: NDArray[np.float64], x0: float, x1: float) -> NDArray[np.f
     Beyond the rail's held ends the wheels run on rigid ground (zero rail deflection), while on
     the track the rail deflects under them (0.5-0.9 mm at 55 kN on the embankment): left
     abrupt, the wheels hop where they leave the track. A graded transition, as transition-zone
-    design does with stiffer pads and bed, takes the deflection down over a few metres."""
+    design does with stiffer pads and bed, takes the deflection down over a few metres; a
+    moderate final factor keeps the stiff end's own wheel-on-track resonance below the
+    fastening-passing frequencies of the speeds run (:data:`END_STIFFENING`)."""
     d = np.minimum(np.asarray(x, dtype=float) - x0, x1 - np.asarray(x, dtype=float))
     return 1.0 + (END_STIFFENING - 1.0) * np.clip(1.0 - d / END_LENGTH, 0.0, 1.0)
 

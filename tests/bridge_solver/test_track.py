@@ -313,6 +313,63 @@ def test_rail_leaves_the_track_onto_rigid_ground_without_a_step():
     assert end / interior < END_STIFFENING**-0.75
 
 
+def _least_contact_force(v: float, dt: float = 2e-4) -> float:
+    """Least contact force (N) of one wheel rolling at ``v`` off the slab track (rigid bed,
+    rail held at x = L, rigid ground beyond) over its last 12 m and 2 m of the ground.
+
+    The wheel: half the FMU's wheelset (m_wheelset = 1803.16 kg), loaded by its static wheel
+    load P = 55.5 kN (train_fmu/build.py): the primary suspension (1.2e6 N/m) sets the sprung
+    masses' motion at a few Hz, so at the 80-130 Hz that matter here their load is constant.
+    The contact: the linearised Hertz spring at P, k_H = 1.5 P^(1/3) / G with G = 4.57e-8
+    R^-0.149, R = 0.43 m (Zhai, Vehicle-Track Coupled Dynamics, 2020), bonded (a negative force
+    is a lift-off). Newmark's average acceleration on track and wheel, monolithic: each step
+    eliminates the contact force exactly (one scalar unknown), from a static start 15 m
+    before the held end."""
+    a, m, P = 0.625, 1803.16 / 2.0, 5.55e4
+    k_h = 1.5 * P ** (1.0 / 3.0) / (4.57e-8 * 0.43**-0.149)
+    L = 40 * a
+    s = on_rigid_bed(TrackSpec(kind="slab"), L)
+    K, M, C = (q.tocsc() for q in (s.K, s.M, s.C))
+    S = spla.splu((K + (4 / dt**2) * M + (2 / dt) * C).tocsc())
+
+    def rail_row(x: float) -> np.ndarray:
+        if x >= L:  # the rigid ground beyond the held end
+            return np.zeros(K.shape[0])
+        return s.rail_matrix(np.array([x]), np.array([0])).toarray().ravel()
+
+    x = L - 15.0
+    u = spla.spsolve(K, -P * rail_row(x))
+    vel, acc = np.zeros_like(u), np.zeros_like(u)
+    z, zd, zdd = float(rail_row(x) @ u) - P / k_h, 0.0, 0.0
+    h = dt**2 / (4 * m)
+    least = np.inf
+    while x < L + 2.0:
+        x += v * dt
+        N = rail_row(x)
+        y0 = S.solve(M @ ((4 / dt**2) * u + (4 / dt) * vel + acc) + C @ ((2 / dt) * u + vel))
+        yN = S.solve(N) if N.any() else np.zeros_like(u)
+        z0 = (m * ((4 / dt**2) * z + (4 / dt) * zd + zdd) - P) * h
+        Q = k_h * (N @ y0 - z0) / (1.0 + k_h * (N @ yN + h))
+        un, zn = y0 - Q * yN, z0 + Q * h
+        accn = (4 / dt**2) * (un - u) - (4 / dt) * vel - acc
+        vel, u, acc = vel + 0.5 * dt * (acc + accn), un, accn
+        zddn = (4 / dt**2) * (zn - z) - (4 / dt) * zd - zdd
+        zd, z, zdd = zd + 0.5 * dt * (zdd + zddn), zn, zddn
+        if x > L - 12.0:
+            least = min(least, float(Q))
+    return least
+
+
+def test_a_wheel_leaves_the_track_onto_rigid_ground_without_lifting_off():
+    # the wheel must keep contact (force > 0) over the graded end and onto the rigid ground at
+    # every speed of the sweeps' range (160-320 km/h, every 10 km/h). With END_STIFFENING = 20
+    # this fails from 240 to 300 km/h (least force -0.44 P at 250 km/h), as the coupled
+    # reference run lost contact at x = 94 m; with 5 the least force is 0.40 P (190 km/h).
+    # dt = 0.2 ms gives the least forces of dt = 0.1 ms within 0.02 P at every speed.
+    for kmh in range(160, 330, 10):
+        assert _least_contact_force(kmh / 3.6) > 0.0, f"{kmh} km/h"
+
+
 @pytest.mark.skipif(not HAVE_GCC, reason="the lazy repeat of a step needs the compiled kernel")
 def test_repeated_step_is_lazy_and_equals_the_coupled_system():
     # the master's iterations: save, step with F1, restore, step with F2 (same contacts). The
