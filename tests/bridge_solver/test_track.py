@@ -295,8 +295,8 @@ def test_track_on_the_solid_viaduct_carries_the_wheel_loads_into_the_deck(kind):
 def test_rail_leaves_the_track_onto_rigid_ground_without_a_step():
     # over the last END_LENGTH the pads stiffen to END_STIFFENING times; a beam on an elastic
     # foundation deflects as k^(-3/4) under a point load (Hetenyi 1946: w = P beta / 2k), so at
-    # the last fastening, beside the held end, the rail deflects at most 20^(-3/4) = 0.106 of
-    # its deflection in the plain track
+    # the last fastening, beside the held end, the rail deflects at most END_STIFFENING^(-3/4)
+    # (0.30 at 5) of its deflection in the plain track
     from bridge_solver.models.track import END_LENGTH, END_STIFFENING, end_stiffening
 
     assert end_stiffening(np.array([0.0, END_LENGTH, 50.0]), 0.0, 100.0).tolist() == [
