@@ -50,7 +50,7 @@ def feed_pipe(ctx: Any = multiprocessing, *, large: bool = True
     run keeps the default buffer, so its loop stays within ~600 steps of what is published
     (a Ctrl-C then stops the run itself, not only the stream)."""
     receive, send = ctx.Pipe(duplex=False)
-    set_size = getattr(fcntl, "F_SETPIPE_SZ", None) if fcntl is not None else None
+    set_size = getattr(fcntl, "F_SETPIPE_SZ", None)  # None too where fcntl is missing
     if large and set_size is not None:
         with contextlib.suppress(OSError):  # above the system's limit: keep the default
             fcntl.fcntl(send.fileno(), set_size, PIPE_BYTES)

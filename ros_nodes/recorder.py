@@ -327,7 +327,6 @@ class StopFlag:
                 pass
             self.set()
 
-
         threading.Thread(target=wait_eof, name="stdin-eof", daemon=True).start()
 
     def _command(self, line: bytes) -> None:

@@ -524,20 +524,28 @@ static ptrdiff_t coupled_block(driver *d, ptrdiff_t na, ptrdiff_t *nc_out)
     return na;
 }
 
+/* The track's load vector (n_dof) of forces f on the active wheels: -f spread on each
+ * contact's DOFs by its Hermite weights. */
+static void track_load(const driver *d, ptrdiff_t na, const double *f, double *load)
+{
+    const track_side *t = d->track;
+    memset(load, 0, (size_t)t->n_dof * sizeof *load);
+    for (ptrdiff_t a = 0; a < na; ++a) {
+        const double fa = -f[d->active[a]];
+        for (int j = 0; j < 4; ++j) load[t->dofs[4 * a + j]] += t->weights[4 * a + j] * fa;
+    }
+}
+
 /* The tracked bridge with forces f on the active wheels (-f on the track): the full step
  * (first evaluation of the step) or the lazy repeat; the rail displacement under them in wa. */
 static void track_evaluate(driver *d, ptrdiff_t na, const double *f, int first)
 {
     track_side *t = d->track;
     if (first) {
-        double *load = t->fload;
-        memset(load, 0, (size_t)t->n_dof * sizeof *load);
-        for (ptrdiff_t a = 0; a < na; ++a) {
-            const double fa = -f[d->active[a]];
-            t->full_force[a] = fa;
-            for (int j = 0; j < 4; ++j) load[t->dofs[4 * a + j]] += t->weights[4 * a + j] * fa;
-        }
-        t->step(t->table, t->u, t->v, t->a, t->bed, t->load, load, t->fu, t->fv, t->fa, t->fbed);
+        track_load(d, na, f, t->fload);
+        for (ptrdiff_t a = 0; a < na; ++a) t->full_force[a] = -f[d->active[a]];
+        t->step(t->table, t->u, t->v, t->a, t->bed, t->load, t->fload, t->fu, t->fv, t->fa,
+                t->fbed);
         for (ptrdiff_t a = 0; a < na; ++a) {
             double w = 0.0;
             for (int j = 0; j < 4; ++j) w += t->fu[t->dofs[4 * a + j]] * t->weights[4 * a + j];
@@ -583,12 +591,7 @@ static void track_finish(driver *d, ptrdiff_t na, const double *f)
             }
         t->correct(t->table, t->Y, k, t->c_rows, t->c_tdof, t->c_vals, t->fu, t->fv, t->fa,
                    t->fbed);
-        double *load = t->fload;
-        memset(load, 0, (size_t)t->n_dof * sizeof *load);
-        for (ptrdiff_t a = 0; a < na; ++a) {
-            const double fa = -f[d->active[a]];
-            for (int j = 0; j < 4; ++j) load[t->dofs[4 * a + j]] += t->weights[4 * a + j] * fa;
-        }
+        track_load(d, na, f, t->fload);
         t->pending = 0;
     }
     swap_ptr(&t->u, &t->fu);
