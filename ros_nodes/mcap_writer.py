@@ -263,7 +263,7 @@ class Ros2McapWriter:
                 self._log_times.append(log_time_ns)
                 self._publish_times.append(publish)
                 self._payloads.append(data)
-                self._pending_bytes += 31 + len(data)
+                self._pending_bytes += MESSAGE_HEAD.itemsize + len(data)
                 if self._pending_bytes + self._blocks.chunk_bytes > self._chunk_size:
                     self._append_pending()
                     self._blocks.finalize_if_full()
